@@ -1,0 +1,206 @@
+"""Typed settings: national rules from ``profiles/*.toml`` plus algorithm parameters.
+
+Every number the paper gives (METHOD.md) is a default here, never a literal in a stage.
+The resolved config is written into every workspace (``config.toml``) and printed by
+``lidar2xodr config --dump``. Stage functions take plain keyword arguments; this module is
+the one place that maps the config onto them (STYLE.md 3, 4).
+"""
+
+from __future__ import annotations
+
+import tomllib
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, ValidationError
+
+from lidar2xodr.errors import ConfigError
+
+
+class _Frozen(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+
+class MarkingRules(_Frozen):
+    dash_length_m: float
+    gap_length_m: float
+    separator_width_m: float
+    edge_width_m: float
+    edges_solid: bool = True
+
+    @property
+    def centre_distance_m(self) -> float:
+        """Regulatory distance between the centres of consecutive dashes."""
+        return self.dash_length_m + self.gap_length_m
+
+
+class LaneRules(_Frozen):
+    lane_width_m: float
+    right_lane_width_m: float
+    shoulder_width_m: float
+    link_lane_width_m: float
+    max_lanes: int
+
+
+class Profile(_Frozen):
+    """National marking and lane rules for one road class (paper III-F, III-G)."""
+
+    name: str
+    country: str
+    road_classes: list[str]
+    reference_line: str = "left_lane_middle"
+    markings: MarkingRules
+    lanes: LaneRules
+
+
+class SegmentationConfig(_Frozen):
+    """Paper III-B and the point reduction of III-C."""
+
+    match_radius_m: float = 25.0
+    heading_tolerance_deg: float = 45.0
+    distance_weight: float = 1.0
+    heading_weight_m_per_rad: float = 10.0
+    continuity_penalty_m: float = 5.0
+    merge_window_h: float = 8.0
+    drop_above_sensor_m: float = 0.0
+    lateral_margin_m: float = 1.0
+
+
+class ExtractionConfig(_Frozen):
+    """Paper III-C to III-G; thresholds as fractions of diffuse reflectance (Livox 0-150)."""
+
+    ground_window_frames: int = 5
+    ground_ransac_iterations: int = 100
+    ground_inlier_m: float = 0.08
+    reflectivity_threshold: float = 0.25
+    reflectivity_retry_threshold: float = 0.20
+    outlier_radius_m: float = 0.3
+    outlier_min_neighbours: int = 3
+    dbscan_eps_m: float = 0.35
+    dbscan_min_samples: int = 4
+    solid_min_length_m: float = 12.0
+    solid_part_length_m: float = 6.0
+    gamma: float = 0.5
+    search_step_m: float = 3.0
+    search_max_factor: float = 1.5
+    refine_max_factor: float = 3.5
+    dash_length_tolerance: float = 0.10
+    dashed_share: float = 0.5
+    distance_rule_min_markings: int = 4
+    reference_spacing_m: float = 0.5
+
+
+class ExportConfig(_Frozen):
+    """Paper III-H."""
+
+    odr_version: str = "1.7"
+    fit_tolerance_m: float = 0.02
+    end_weight: float = 100.0
+    flag_lateral_offset_m: float = 0.2
+    date: str = "2024-01-01T00:00:00"
+    ramp_length_m: float = 150.0
+
+
+class EvaluationConfig(_Frozen):
+    """Paper IV."""
+
+    sample_step_m: float = 0.5
+    coverage_radius_m: float = 1.0
+
+
+class Config(_Frozen):
+    profile: Profile
+    segmentation: SegmentationConfig = SegmentationConfig()
+    extraction: ExtractionConfig = ExtractionConfig()
+    export: ExportConfig = ExportConfig()
+    evaluation: EvaluationConfig = EvaluationConfig()
+
+
+def profile_names() -> list[str]:
+    """Names of the profiles shipped with the package."""
+    folder = resources.files("lidar2xodr") / "profiles"
+    return sorted(
+        p.name.removesuffix(".toml") for p in folder.iterdir() if p.name.endswith(".toml")
+    )
+
+
+def load_profile(name_or_path: str) -> Profile:
+    """A shipped profile by name (``de_motorway``) or a TOML file by path."""
+    path = Path(name_or_path)
+    if path.suffix == ".toml":
+        text = _read_text(path)
+    elif name_or_path in profile_names():
+        text = (resources.files("lidar2xodr") / "profiles" / f"{name_or_path}.toml").read_text()
+    else:
+        raise ConfigError(f"unknown profile {name_or_path!r}; known: {', '.join(profile_names())}")
+    return Profile.model_validate(_parse(text, name_or_path))
+
+
+def profile_for_country(country: str) -> Profile:
+    """The shipped profile of a country code (``DE`` -> ``de_motorway``)."""
+    for name in profile_names():
+        profile = load_profile(name)
+        if profile.country == country.upper():
+            return profile
+    raise ConfigError(f"no profile for country {country!r}; give --profile")
+
+
+def load_config(path: Path | None = None, *, profile: str | None = None) -> Config:
+    """Defaults, then a config TOML (sections as in :class:`Config`), then ``profile``."""
+    data: dict[str, Any] = {}
+    if path is not None:
+        data = _parse(_read_text(path), str(path))
+    if profile is not None:
+        data["profile"] = load_profile(profile).model_dump()
+    elif isinstance(data.get("profile"), str):
+        data["profile"] = load_profile(data["profile"]).model_dump()
+    elif "profile" not in data:
+        data["profile"] = load_profile("de_motorway").model_dump()
+    try:
+        return Config.model_validate(data)
+    except ValidationError as err:
+        first = err.errors()[0]
+        where = ".".join(str(p) for p in first["loc"])
+        raise ConfigError(f"{path or 'config'}: {where}: {first['msg']}") from err
+
+
+def dump_config(config: Config) -> str:
+    """The resolved config as TOML text (sections, then keys, in model order)."""
+    lines: list[str] = []
+    _dump_table(config.model_dump(), [], lines)
+    return "\n".join(lines).strip() + "\n"
+
+
+def _dump_table(table: dict[str, Any], path: list[str], lines: list[str]) -> None:
+    scalars = {k: v for k, v in table.items() if not isinstance(v, dict)}
+    if path:
+        lines.append(f"\n[{'.'.join(path)}]")
+    lines.extend(f"{key} = {_toml_value(value)}" for key, value in scalars.items())
+    for key, value in table.items():
+        if isinstance(value, dict):
+            _dump_table(value, [*path, key], lines)
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    return repr(value)
+
+
+def _read_text(path: Path) -> str:
+    try:
+        return path.read_text(encoding="utf-8")
+    except OSError as err:
+        raise ConfigError(f"{path}: cannot read config: {err.strerror}") from err
+
+
+def _parse(text: str, where: str) -> dict[str, Any]:
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"{where}: not valid TOML: {err}") from err

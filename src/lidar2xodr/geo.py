@@ -1,0 +1,89 @@
+"""One local transverse Mercator frame per map (paper III-C, "standardized transverse Mercator").
+
+Scale factor 1 at the centre: UTM's 0.9996 would shorten a 6 km road by 2.4 m. The map frame
+is x east, y north (grid), z = ellipsoidal height, metres. The same proj string goes into the
+OpenDRIVE ``geoReference`` so that every consumer projects exactly as we did.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+from numpy.typing import ArrayLike
+from pyproj import CRS, Transformer
+
+from lidar2xodr.model import FloatArray
+
+_NORTH_STEP_DEG = 1e-5
+
+
+@dataclass(frozen=True)
+class LocalFrame:
+    """Transverse Mercator centred on (``lat0_deg``, ``lon0_deg``), scale 1, WGS84."""
+
+    lat0_deg: float
+    lon0_deg: float
+
+    @staticmethod
+    def around(lat_deg: ArrayLike, lon_deg: ArrayLike, *, decimals: int = 4) -> LocalFrame:
+        """The frame centred on the bounding box of the given points, rounded (reproducible)."""
+        lat = np.asarray(lat_deg, dtype=np.float64)
+        lon = np.asarray(lon_deg, dtype=np.float64)
+        return LocalFrame(
+            round(float((lat.min() + lat.max()) / 2), decimals),
+            round(float((lon.min() + lon.max()) / 2), decimals),
+        )
+
+    @staticmethod
+    def from_proj_string(proj: str) -> LocalFrame:
+        """Inverse of :attr:`proj_string` for our own tmerc strings."""
+        params = dict(item.lstrip("+").split("=", 1) for item in proj.split() if "=" in item)
+        if params.get("proj") != "tmerc" or "lat_0" not in params or "lon_0" not in params:
+            raise ValueError(f"not a lidar2xodr local tmerc: {proj!r}")
+        return LocalFrame(float(params["lat_0"]), float(params["lon_0"]))
+
+    @property
+    def proj_string(self) -> str:
+        """PROJ string for OpenDRIVE ``geoReference`` (no ``+type=crs``)."""
+        return (
+            f"+proj=tmerc +lat_0={self.lat0_deg:.7f} +lon_0={self.lon0_deg:.7f} +k=1 "
+            "+x_0=0 +y_0=0 +datum=WGS84 +units=m +no_defs"
+        )
+
+    @cached_property
+    def _forward(self) -> Transformer:
+        return Transformer.from_crs(
+            CRS.from_epsg(4326), CRS.from_proj4(self.proj_string), always_xy=True
+        )
+
+    @cached_property
+    def _inverse(self) -> Transformer:
+        return Transformer.from_crs(
+            CRS.from_proj4(self.proj_string), CRS.from_epsg(4326), always_xy=True
+        )
+
+    def to_xy(self, lat_deg: ArrayLike, lon_deg: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """WGS84 degrees -> map x (east), y (north) in metres."""
+        x, y = self._forward.transform(np.asarray(lon_deg), np.asarray(lat_deg))
+        return np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
+
+    def to_latlon(self, x_m: ArrayLike, y_m: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """Map x, y in metres -> WGS84 latitude, longitude in degrees."""
+        lon, lat = self._inverse.transform(np.asarray(x_m), np.asarray(y_m))
+        return np.asarray(lat, dtype=np.float64), np.asarray(lon, dtype=np.float64)
+
+    def grid_yaw_offset_rad(self, lat_deg: ArrayLike, lon_deg: ArrayLike) -> FloatArray:
+        """Angle to add to an ENU yaw (REP-103) to get the yaw in this grid.
+
+        This is minus the meridian convergence: true north, drawn in the grid, is rotated by
+        it from the grid's y axis. Computed from the projection itself, so its sign is right
+        by construction.
+        """
+        lat = np.asarray(lat_deg, dtype=np.float64)
+        lon = np.asarray(lon_deg, dtype=np.float64)
+        x0, y0 = self.to_xy(lat, lon)
+        x1, y1 = self.to_xy(lat + _NORTH_STEP_DEG, lon)
+        north_in_grid_rad = np.arctan2(y1 - y0, x1 - x0)
+        return np.asarray(north_in_grid_rad - np.pi / 2, dtype=np.float64)

@@ -1,0 +1,337 @@
+"""The typed data every stage shares (STYLE.md 2).
+
+Frozen, slotted dataclasses holding numpy arrays; each field documents shape, frame and unit.
+Times are integer nanoseconds since the Unix epoch (``*_ns``), lengths metres (``*_m``),
+angles radians (``*_rad``) unless a name says otherwise.
+
+Frames:
+- *sensor*: the LiDAR's own frame (x forward, y left, z up for a Livox).
+- *base_link*: the vehicle frame, REP-103 (x forward, y left, z up); GNSS/INS poses are of it.
+- *map*: the local transverse Mercator of one map (:mod:`lidar2xodr.geo`), x east, y north,
+  z ellipsoidal height, metres.
+- *segment*: the map frame moved to the vehicle frame of the segment's first timestep
+  (paper III-C).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from enum import StrEnum
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+
+# --------------------------------------------------------------------------- rigid motion
+def quat_to_matrix(quat_xyzw: FloatArray) -> FloatArray:
+    """Rotation matrices (..., 3, 3) from unit quaternions (..., 4) in x, y, z, w order."""
+    q = np.asarray(quat_xyzw, dtype=np.float64)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    m = np.empty((*q.shape[:-1], 3, 3))
+    m[..., 0, 0] = 1 - 2 * (y * y + z * z)
+    m[..., 0, 1] = 2 * (x * y - z * w)
+    m[..., 0, 2] = 2 * (x * z + y * w)
+    m[..., 1, 0] = 2 * (x * y + z * w)
+    m[..., 1, 1] = 1 - 2 * (x * x + z * z)
+    m[..., 1, 2] = 2 * (y * z - x * w)
+    m[..., 2, 0] = 2 * (x * z - y * w)
+    m[..., 2, 1] = 2 * (y * z + x * w)
+    m[..., 2, 2] = 1 - 2 * (x * x + y * y)
+    return m
+
+
+def matrix_to_quat(rot: FloatArray) -> FloatArray:
+    """Unit quaternions (..., 4) x, y, z, w from rotation matrices (..., 3, 3)."""
+    from scipy.spatial.transform import Rotation
+
+    flat = np.asarray(rot, dtype=np.float64).reshape(-1, 3, 3)
+    quat: FloatArray = Rotation.from_matrix(flat).as_quat()
+    return quat.reshape((*np.shape(rot)[:-2], 4))
+
+
+@dataclass(frozen=True, slots=True)
+class Transform:
+    """Rigid transform that maps points given in ``child`` into ``parent``.
+
+    ``translation_m``: (3,) float64, position of the child origin in the parent frame.
+    ``rotation_xyzw``: (4,) float64 unit quaternion, child axes in the parent frame.
+    """
+
+    parent: str
+    child: str
+    translation_m: FloatArray
+    rotation_xyzw: FloatArray
+
+    @staticmethod
+    def identity(parent: str = "base_link", child: str = "base_link") -> Transform:
+        return Transform(parent, child, np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0]))
+
+    def matrix(self) -> FloatArray:
+        """Homogeneous (4, 4) matrix parent <- child."""
+        m = np.eye(4)
+        m[:3, :3] = quat_to_matrix(self.rotation_xyzw)
+        m[:3, 3] = self.translation_m
+        return m
+
+    def apply(self, points_child_m: FloatArray) -> FloatArray:
+        """Points (N, 3) in ``child`` -> (N, 3) in ``parent``."""
+        rot = quat_to_matrix(self.rotation_xyzw)
+        return np.asarray(points_child_m, dtype=np.float64) @ rot.T + self.translation_m
+
+    def inverse(self) -> Transform:
+        rot = quat_to_matrix(self.rotation_xyzw)
+        return Transform(
+            self.child,
+            self.parent,
+            -(rot.T @ self.translation_m),
+            matrix_to_quat(rot.T),
+        )
+
+    def __matmul__(self, other: Transform) -> Transform:
+        """``a @ b`` maps b.child -> a.parent (requires a.child == b.parent)."""
+        m = self.matrix() @ other.matrix()
+        return Transform(self.parent, other.child, m[:3, 3].copy(), matrix_to_quat(m[:3, :3]))
+
+
+# --------------------------------------------------------------------------- drive data
+@dataclass(frozen=True, slots=True)
+class Trajectory:
+    """GNSS/INS poses of ``frame_id`` (normally base_link), sorted by time.
+
+    ``time_ns``: (N,) int64. ``lat_deg``, ``lon_deg``: (N,) float64 WGS84.
+    ``alt_m``: (N,) float64 ellipsoidal height. ``orientation_xyzw``: (N, 4) float64 quaternion
+    of the vehicle in ENU at the vehicle (REP-103: yaw 0 = east, counter-clockwise).
+    ``position_sigma_m``: (N,) float64 reported horizontal 1-sigma (NaN when unknown).
+    ``source``: "navsatfix+imu" or "odometry".
+    """
+
+    time_ns: IntArray
+    lat_deg: FloatArray
+    lon_deg: FloatArray
+    alt_m: FloatArray
+    orientation_xyzw: FloatArray
+    position_sigma_m: FloatArray
+    frame_id: str = "base_link"
+    source: str = "navsatfix+imu"
+
+    def __len__(self) -> int:
+        return int(self.time_ns.shape[0])
+
+    def slice(self, index: slice | IntArray) -> Trajectory:
+        return Trajectory(
+            self.time_ns[index],
+            self.lat_deg[index],
+            self.lon_deg[index],
+            self.alt_m[index],
+            self.orientation_xyzw[index],
+            self.position_sigma_m[index],
+            self.frame_id,
+            self.source,
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class LidarFrame:
+    """One LiDAR message (a Livox frame, ~100 ms).
+
+    ``stamp_ns``: header stamp (frame start). ``xyz_sensor_m``: (N, 3) float32, sensor frame.
+    ``intensity``: (N,) float32 reflectivity in the Livox 0-255 convention (0-150 diffuse
+    0-100 %, 151-255 retro-reflective). ``time_ns``: (N,) int64 absolute time of each point
+    (equal to ``stamp_ns`` when the message carries no per-point time; see
+    ``has_point_time``). ``dropped_nonfinite``: NaN/inf points removed while decoding.
+    """
+
+    stamp_ns: int
+    xyz_sensor_m: NDArray[np.float32]
+    intensity: NDArray[np.float32]
+    time_ns: IntArray
+    frame_id: str
+    has_point_time: bool
+    dropped_nonfinite: int = 0
+
+    def __len__(self) -> int:
+        return int(self.xyz_sensor_m.shape[0])
+
+
+@dataclass(frozen=True, slots=True)
+class DetectedObject:
+    """One tracked object of a series sensor, in base_link at ``time_ns``.
+
+    ``position_m``: (3,) box centre; ``yaw_rad`` heading in base_link; ``size_m``: (3,)
+    length, width, height; ``velocity_mps``: (3,) in base_link (NaN when unknown).
+    """
+
+    time_ns: int
+    track_id: str
+    position_m: FloatArray
+    yaw_rad: float
+    size_m: FloatArray
+    velocity_mps: FloatArray
+    class_name: str = "car"
+
+
+# --------------------------------------------------------------------------- OSM
+@dataclass(frozen=True, slots=True)
+class OsmWay:
+    """An OSM way with the tags we read. ``node_ids`` in way order."""
+
+    id: int
+    node_ids: tuple[int, ...]
+    tags: Mapping[str, str]
+
+
+@dataclass(frozen=True, slots=True)
+class OsmEdge:
+    """A directed OSM edge: two consecutive nodes of a way, in driving direction (paper III-B).
+
+    ``index`` is the edge's position along the way (0 = first pair of nodes in way order);
+    ``forward`` is False when the edge is driven against the way's node order (oneway=-1 or
+    the backward direction of a two-way road). Coordinates WGS84 degrees.
+    """
+
+    way_id: int
+    index: int
+    forward: bool
+    from_node: int
+    to_node: int
+    from_lat_deg: float
+    from_lon_deg: float
+    to_lat_deg: float
+    to_lon_deg: float
+    highway: str
+    lanes: int | None
+    shoulder_right: bool
+    shoulder_left: bool
+    country: str
+    ref: str = ""
+    maxspeed_kmh: float | None = None
+    layer: int = 0
+    bridge: bool = False
+    tunnel: bool = False
+    connects_entry: bool = False
+    connects_exit: bool = False
+
+    @property
+    def id(self) -> str:
+        """Stable text id ``"<way>:<index>:<f|b>"``."""
+        return f"{self.way_id}:{self.index}:{'f' if self.forward else 'b'}"
+
+    @property
+    def is_link(self) -> bool:
+        return self.highway.endswith("_link")
+
+
+@dataclass(frozen=True, slots=True)
+class OsmNetwork:
+    """Highway ways, their nodes and directed edges of one OSM file.
+
+    ``nodes``: node id -> (lat_deg, lon_deg). ``junction_nodes``: ids of
+    ``highway=motorway_junction`` nodes -> their tags. ``edges`` in file order of ways, then
+    along each way in driving direction.
+    """
+
+    ways: Mapping[int, OsmWay]
+    nodes: Mapping[int, tuple[float, float]]
+    edges: tuple[OsmEdge, ...]
+    junction_nodes: Mapping[int, Mapping[str, str]] = field(default_factory=dict)
+    source: str = ""
+
+
+# --------------------------------------------------------------------------- segments
+class SegmentStatus(StrEnum):
+    PENDING = "pending"
+    DONE = "done"
+    FAILED = "failed"
+    FLAGGED = "flagged"
+    MANUAL = "manual"
+
+
+@dataclass(frozen=True, slots=True)
+class Pass:
+    """One traversal of an edge: the time span and the bag it came from."""
+
+    bag: str
+    start_ns: int
+    end_ns: int
+
+
+@dataclass(frozen=True, slots=True)
+class Segment:
+    """One OSM edge driven, the unit of work (paper III-B).
+
+    ``origin``: map <- segment transform (vehicle frame at the first timestep).
+    ``max_road_width_m``: lateral crop used on each side of the ego (paper III-C).
+    """
+
+    id: str
+    edge: OsmEdge
+    passes: tuple[Pass, ...]
+    length_m: float
+    origin: Transform
+    max_road_width_m: float
+
+
+# --------------------------------------------------------------------------- extraction
+MarkingClass = Literal["solid", "dashed", "unknown"]
+
+
+@dataclass(frozen=True, slots=True)
+class Marking:
+    """One painted marking (a DBSCAN cluster or a 6 m part of a solid one), segment frame.
+
+    ``points_m``: (N, 3) float64; ``centre_m``: (3,); ``direction``: (3,) unit vector from the
+    RANSAC line fit, oriented in driving direction; ``length_m`` along ``direction``;
+    ``solid``: part of a cluster longer than the solid threshold (paper III-D).
+    """
+
+    points_m: FloatArray
+    centre_m: FloatArray
+    direction: FloatArray
+    length_m: float
+    width_m: float
+    solid: bool
+
+
+@dataclass(frozen=True, slots=True)
+class Stripe:
+    """A chain of linked markings: one painted line along the road (paper III-D to III-G).
+
+    ``centres_m``: (M, 3) marking centres in driving order, segment frame.
+    ``marking_ids``: indices into the segment's marking list.
+    ``kind``: solid / dashed / unknown (III-F). ``border_index``: lane border it was matched to
+    (0 = left edge of the leftmost lane, k = right border of lane k counted from the left;
+    None = unmatched). ``width_m``: measured paint width.
+    """
+
+    centres_m: FloatArray
+    marking_ids: tuple[int, ...]
+    kind: MarkingClass
+    border_index: int | None
+    width_m: float
+
+
+@dataclass(frozen=True, slots=True)
+class SegmentResult:
+    """What extraction yields for one segment, in the map frame (paper III-G).
+
+    ``reference_m``: (N, 3) dense reference line (middle of the leftmost lane), sorted along
+    the road. ``borders_m``: border index -> (M, 3) points of that lane border.
+    ``lane_widths_m``: measured width of each lane from the left (NaN where unknown).
+    ``stripes``: in the segment frame, as classified and matched.
+    ``quality``: figures for the run table (points used, stripes, residual_m, threshold, ...).
+    """
+
+    segment_id: str
+    reference_m: FloatArray
+    borders_m: Mapping[int, FloatArray]
+    lane_widths_m: FloatArray
+    stripes: tuple[Stripe, ...]
+    quality: Mapping[str, float | int | str]
+    status: SegmentStatus = SegmentStatus.DONE
+    reason: str = ""

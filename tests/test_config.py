@@ -1,0 +1,36 @@
+from pathlib import Path
+
+import pytest
+
+from lidar2xodr.config import dump_config, load_config, load_profile, profile_names
+from lidar2xodr.errors import ConfigError
+
+
+def test_defaults_are_the_papers_numbers() -> None:
+    config = load_config()
+    assert config.extraction.reflectivity_threshold == 0.25
+    assert config.extraction.reflectivity_retry_threshold == 0.20
+    assert config.extraction.gamma == 0.5
+    assert config.profile.markings.centre_distance_m == 18.0
+    assert config.segmentation.merge_window_h == 8.0
+
+
+def test_profiles_shipped() -> None:
+    assert {"de_motorway", "us_interstate"} <= set(profile_names())
+    assert load_profile("us_interstate").markings.dash_length_m == pytest.approx(3.048)
+
+
+def test_dump_reloads_identically(tmp_path: Path) -> None:
+    config = load_config(profile="us_interstate")
+    path = tmp_path / "c.toml"
+    path.write_text(dump_config(config))
+    assert load_config(path) == config
+
+
+def test_bad_config_names_the_key(tmp_path: Path) -> None:
+    path = tmp_path / "c.toml"
+    path.write_text("[extraction]\ngamma = 'x'\n")
+    with pytest.raises(ConfigError, match=r"c.toml: extraction.gamma"):
+        load_config(path)
+    with pytest.raises(ConfigError, match="unknown profile 'xx'"):
+        load_profile("xx")

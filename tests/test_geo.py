@@ -1,0 +1,38 @@
+import numpy as np
+import pytest
+
+from lidar2xodr.geo import LocalFrame
+
+
+def test_round_trip_and_true_length() -> None:
+    frame = LocalFrame(48.78, 9.18)
+    lat = np.array([48.78, 48.80, 48.75])
+    lon = np.array([9.18, 9.25, 9.10])
+    x, y = frame.to_xy(lat, lon)
+    lat2, lon2 = frame.to_latlon(x, y)
+    assert np.allclose(lat2, lat, atol=1e-10) and np.allclose(lon2, lon, atol=1e-10)
+    # scale factor 1: a 6 km east-west line near the centre keeps its geodesic length
+    from pyproj import Geod
+
+    x, y = frame.to_xy([48.78, 48.78], [9.14, 9.22])
+    _, _, geodesic_m = Geod(ellps="WGS84").inv(9.14, 48.78, 9.22, 48.78)
+    assert abs(np.hypot(x[1] - x[0], y[1] - y[0]) - geodesic_m) < 0.01
+
+
+def test_grid_yaw_offset_sign_east_of_centre() -> None:
+    frame = LocalFrame(48.78, 9.18)
+    # east of the central meridian (north hemisphere) true north leans towards the meridian:
+    # in the grid it points slightly east of grid north... measured, not assumed:
+    lat, lon = 48.78, 9.28
+    x0, y0 = frame.to_xy(lat, lon)
+    x1, y1 = frame.to_xy(lat + 0.01, lon)
+    expected = np.arctan2(y1 - y0, x1 - x0) - np.pi / 2
+    assert frame.grid_yaw_offset_rad(lat, lon) == pytest.approx(expected, abs=1e-6)
+    assert frame.grid_yaw_offset_rad(48.78, 9.18) == pytest.approx(0.0, abs=1e-9)
+    assert abs(frame.grid_yaw_offset_rad(lat, lon)) > 1e-4
+
+
+def test_proj_string_round_trip() -> None:
+    frame = LocalFrame.around([48.1, 48.3], [9.0, 9.4])
+    assert LocalFrame.from_proj_string(frame.proj_string) == frame
+    assert "+k=1" in frame.proj_string and "+type=crs" not in frame.proj_string
