@@ -36,3 +36,27 @@ def test_proj_string_round_trip() -> None:
     frame = LocalFrame.around([48.1, 48.3], [9.0, 9.4])
     assert LocalFrame.from_proj_string(frame.proj_string) == frame
     assert "+k=1" in frame.proj_string and "+type=crs" not in frame.proj_string
+
+
+def test_trajectory_to_map_turns_heading_by_convergence() -> None:
+    from lidar2xodr.geo import map_to_enu_orientation, trajectory_to_map, yaw_of
+    from lidar2xodr.model import Trajectory
+
+    frame = LocalFrame(48.78, 9.18)
+    north_enu = np.array([[0.0, 0.0, np.sin(np.pi / 4), np.cos(np.pi / 4)]])  # yaw 90 deg
+    traj = Trajectory(
+        np.array([0]),
+        np.array([48.78]),
+        np.array([9.30]),
+        np.array([300.0]),
+        north_enu,
+        np.array([0.02]),
+    )
+    poses = trajectory_to_map(traj, frame)
+    # driving true north: in the grid the heading is the grid direction of true north
+    x0, y0 = frame.to_xy(48.78, 9.30)
+    x1, y1 = frame.to_xy(48.781, 9.30)
+    assert yaw_of(poses.rotation_xyzw)[0] == pytest.approx(np.arctan2(y1 - y0, x1 - x0), abs=1e-6)
+    assert poses.position_m[0, 2] == 300.0
+    back = map_to_enu_orientation(poses.rotation_xyzw, 48.78, 9.30, frame)
+    assert np.allclose(np.abs(np.sum(back * north_enu, axis=-1)), 1.0)

@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from pyproj import CRS, Transformer
 
-from lidar2xodr.model import FloatArray
+from lidar2xodr.model import FloatArray, PoseSeries, Trajectory, quat_to_matrix
 
 _NORTH_STEP_DEG = 1e-5
 
@@ -87,3 +87,48 @@ class LocalFrame:
         x1, y1 = self.to_xy(lat + _NORTH_STEP_DEG, lon)
         north_in_grid_rad = np.arctan2(y1 - y0, x1 - x0)
         return np.asarray(north_in_grid_rad - np.pi / 2, dtype=np.float64)
+
+
+def trajectory_to_map(trajectory: Trajectory, frame: LocalFrame) -> PoseSeries:
+    """GNSS/INS poses (WGS84, ENU orientation) -> map-frame poses (paper III-C).
+
+    The ENU orientation is turned about the vertical by the grid yaw offset at each pose, so
+    a vehicle heading true north gets the grid heading of true north at its position.
+    """
+    x, y = frame.to_xy(trajectory.lat_deg, trajectory.lon_deg)
+    offset = frame.grid_yaw_offset_rad(trajectory.lat_deg, trajectory.lon_deg)
+    half = offset / 2
+    turn = np.stack([np.zeros_like(half), np.zeros_like(half), np.sin(half), np.cos(half)], -1)
+    rotation = _quat_multiply(turn, trajectory.orientation_xyzw)
+    position = np.stack([x, y, trajectory.alt_m], axis=-1)
+    return PoseSeries(trajectory.time_ns.copy(), position, rotation)
+
+
+def map_to_enu_orientation(
+    rotation_xyzw: FloatArray, lat_deg: ArrayLike, lon_deg: ArrayLike, frame: LocalFrame
+) -> FloatArray:
+    """Inverse of the rotation in :func:`trajectory_to_map` (used by the simulator)."""
+    half = -frame.grid_yaw_offset_rad(lat_deg, lon_deg) / 2
+    turn = np.stack([np.zeros_like(half), np.zeros_like(half), np.sin(half), np.cos(half)], -1)
+    return _quat_multiply(turn, rotation_xyzw)
+
+
+def _quat_multiply(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Hamilton product a * b of (..., 4) x, y, z, w quaternions."""
+    ax, ay, az, aw = np.moveaxis(np.asarray(a, dtype=np.float64), -1, 0)
+    bx, by, bz, bw = np.moveaxis(np.asarray(b, dtype=np.float64), -1, 0)
+    return np.stack(
+        [
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz,
+        ],
+        axis=-1,
+    )
+
+
+def yaw_of(rotation_xyzw: FloatArray) -> FloatArray:
+    """Heading (rad, counter-clockwise from x) of the body x axis."""
+    rot = quat_to_matrix(rotation_xyzw)
+    return np.asarray(np.arctan2(rot[..., 1, 0], rot[..., 0, 0]), dtype=np.float64)

@@ -277,6 +277,42 @@ class Segment:
     max_road_width_m: float
 
 
+@dataclass(frozen=True, slots=True)
+class PoseSeries:
+    """Vehicle (base_link) poses in the map frame, sorted by time.
+
+    ``time_ns``: (N,) int64. ``position_m``: (N, 3) float64 map frame.
+    ``rotation_xyzw``: (N, 4) float64, map <- base_link (ENU yaw corrected by the meridian
+    convergence, see :func:`lidar2xodr.geo.trajectory_to_map`).
+    """
+
+    time_ns: IntArray
+    position_m: FloatArray
+    rotation_xyzw: FloatArray
+
+    def __len__(self) -> int:
+        return int(self.time_ns.shape[0])
+
+
+@dataclass(frozen=True, slots=True)
+class SegmentData:
+    """Everything one worker needs for one segment (read from the workspace).
+
+    Points are reduced as in paper III-C (above the sensor dropped, lateral crop) but still in
+    the sensor frame with their own times, so extraction can de-skew them.
+    ``poses`` cover the segment's passes plus a margin for interpolation.
+    ``extrinsic``: base_link <- sensor. ``xyz_sensor_m``: (N, 3) float32.
+    ``intensity``: (N,) float32 Livox 0-255. ``time_ns``: (N,) int64 absolute point times.
+    """
+
+    segment: Segment
+    poses: PoseSeries
+    extrinsic: Transform
+    xyz_sensor_m: NDArray[np.float32]
+    intensity: NDArray[np.float32]
+    time_ns: IntArray
+
+
 # --------------------------------------------------------------------------- extraction
 MarkingClass = Literal["solid", "dashed", "unknown"]
 
