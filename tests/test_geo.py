@@ -60,3 +60,16 @@ def test_trajectory_to_map_turns_heading_by_convergence() -> None:
     assert poses.position_m[0, 2] == 300.0
     back = map_to_enu_orientation(poses.rotation_xyzw, 48.78, 9.30, frame)
     assert np.allclose(np.abs(np.sum(back * north_enu, axis=-1)), 1.0)
+
+
+def test_interpolate_poses_linear_and_slerp() -> None:
+    from lidar2xodr.geo import interpolate_poses, yaw_of
+    from lidar2xodr.model import PoseSeries
+
+    yaws = np.array([0.0, 0.4])
+    rot = np.stack([np.zeros(2), np.zeros(2), np.sin(yaws / 2), np.cos(yaws / 2)], -1)
+    poses = PoseSeries(np.array([0, 10_000_000]), np.array([[0.0, 0, 0], [0.3, 0.1, 0.0]]), rot)
+    pos, q = interpolate_poses(poses, np.array([-5, 2_500_000, 10_000_000, 20_000_000]))
+    assert np.allclose(pos[1], [0.075, 0.025, 0.0])
+    assert np.allclose(pos[0], [0, 0, 0]) and np.allclose(pos[3], [0.3, 0.1, 0.0])
+    assert np.allclose(yaw_of(q), [0.0, 0.1, 0.4, 0.4])

@@ -132,3 +132,36 @@ def yaw_of(rotation_xyzw: FloatArray) -> FloatArray:
     """Heading (rad, counter-clockwise from x) of the body x axis."""
     rot = quat_to_matrix(rotation_xyzw)
     return np.asarray(np.arctan2(rot[..., 1, 0], rot[..., 0, 0]), dtype=np.float64)
+
+
+def interpolate_poses(poses: PoseSeries, time_ns: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """Positions (N, 3) and rotations (N, 4) of ``poses`` at ``time_ns`` (N,).
+
+    Linear in position, spherical-linear in rotation, clamped at both ends. Used to de-skew
+    LiDAR points to their own time (paper III-C) and to place tracked objects.
+    """
+    times = np.asarray(time_ns, dtype=np.int64)
+    rel = (poses.time_ns - poses.time_ns[0]).astype(np.float64)
+    query = np.clip((times - poses.time_ns[0]).astype(np.float64), rel[0], rel[-1])
+    right = np.clip(np.searchsorted(rel, query, side="right"), 1, max(len(rel) - 1, 1))
+    left = right - 1
+    if len(rel) == 1:
+        n = len(query)
+        return np.repeat(poses.position_m, n, 0), np.repeat(poses.rotation_xyzw, n, 0)
+    span = rel[right] - rel[left]
+    w = np.where(span > 0, (query - rel[left]) / np.where(span > 0, span, 1.0), 0.0)
+    pos = poses.position_m[left] * (1 - w)[:, None] + poses.position_m[right] * w[:, None]
+    return pos, _slerp(poses.rotation_xyzw[left], poses.rotation_xyzw[right], w)
+
+
+def _slerp(a: FloatArray, b: FloatArray, w: FloatArray) -> FloatArray:
+    dot = np.sum(a * b, axis=-1)
+    b = np.where((dot < 0)[:, None], -b, b)
+    dot = np.abs(dot)
+    theta = np.arccos(np.clip(dot, -1.0, 1.0))
+    small = theta < 1e-9
+    sin_theta = np.where(small, 1.0, np.sin(theta))
+    wa = np.where(small, 1 - w, np.sin((1 - w) * theta) / sin_theta)
+    wb = np.where(small, w, np.sin(w * theta) / sin_theta)
+    q = a * wa[:, None] + b * wb[:, None]
+    return np.asarray(q / np.linalg.norm(q, axis=-1, keepdims=True), dtype=np.float64)
