@@ -54,7 +54,7 @@ def _num(value: float, digits: int = 4) -> str:
 
 
 def _sub(parent: etree._Element, tag: str, **attrs: str) -> etree._Element:
-    return etree.SubElement(parent, tag, {k: v for k, v in attrs.items()})
+    return etree.SubElement(parent, tag, attrs)
 
 
 def _vehicle(parent: etree._Element, track: EntityTrack) -> None:
@@ -131,14 +131,10 @@ def _follow(parent: etree._Element, track: EntityTrack) -> None:
     _sub(follow, "TrajectoryFollowingMode", followingMode="position")
 
 
-def _event(
-    maneuver: etree._Element, name: str, time_s: float, actions: list[tuple[str, bool | None]]
-) -> etree._Element:
+def _event(maneuver: etree._Element, name: str, visibility: str, visible: bool) -> etree._Element:
+    """An event that first switches the entity's visibility (more actions may follow)."""
     event = _sub(maneuver, "Event", name=name, priority="overwrite", maximumExecutionCount="1")
-    for action_name, visible in actions:
-        if visible is None:
-            continue
-        _visibility(event, action_name, visible)
+    _visibility(event, visibility, visible)
     return event
 
 
@@ -148,10 +144,10 @@ def _maneuver_group(act: etree._Element, track: EntityTrack) -> None:
     _sub(actors, "EntityRef", entityRef=track.name)
     maneuver = _sub(group, "Maneuver", name=f"{track.name}_replay")
     start_s, end_s = float(track.time_s[0]), float(track.time_s[-1])
-    appear = _event(maneuver, f"{track.name}_appear", start_s, [(f"{track.name}_show", True)])
+    appear = _event(maneuver, f"{track.name}_appear", f"{track.name}_show", True)
     _follow(appear, track)
     _time_trigger(appear, "StartTrigger", f"{track.name}_start", start_s)
-    vanish = _event(maneuver, f"{track.name}_vanish", end_s, [(f"{track.name}_hide", False)])
+    vanish = _event(maneuver, f"{track.name}_vanish", f"{track.name}_hide", False)
     _time_trigger(vanish, "StartTrigger", f"{track.name}_end", end_s)
 
 
