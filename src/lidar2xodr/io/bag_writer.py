@@ -1,0 +1,442 @@
+"""Write a drive the way a test vehicle records it (ROS 2 sqlite3 / MCAP, or ROS 1).
+
+The counterpart of :mod:`lidar2xodr.io.rosbag` for the simulator and the tests: the data of
+paper III-A (Livox LiDAR, GNSS fix, INS orientation, optional odometry, objects of a series
+sensor, the static extrinsic on ``/tf_static``) serialised with ``rosbags``.
+
+LiDAR layouts (``lidar_format``):
+
+- ``"livox_pointcloud2"``: exactly livox_ros_driver2's PointCloud2: fields x, y, z, intensity
+  float32 at offsets 0, 4, 8, 12; tag uint8 at 16; line uint8 at 17; timestamp float64 at 18
+  (absolute ns since the epoch; float64 holds today's epoch ns to 256 ns, so times round-trip
+  exactly only on multiples of 256 ns, as with the real driver); ``point_step`` 26,
+  ``height`` 1, ``is_dense`` true.
+- ``"generic_pointcloud2"``: another driver's layout with padding and relative time:
+  intensity f32 (0), x, y, z f32 (4, 8, 12), ring u16 (16), t u32 (20, ns after the header
+  stamp), ``point_step`` 32; ``big_endian=True`` writes the data big-endian
+  (``is_bigendian`` true) to prove the reader handles any layout.
+- ``"custom_msg"``: ``livox_ros_driver2/msg/CustomMsg`` with ``timebase`` = header stamp and
+  ``offset_time`` (u32 ns after ``timebase``); its definition is stored in the bag.
+
+Objects are written as ``vision_msgs/msg/Detection3DArray`` (vision_msgs 4.x, the ROS 2
+standard for 3D detections): box centre pose, size = (length, width, height), the track id
+in ``Detection3D.id`` and the class in the first hypothesis. The message has no velocity
+field, so velocities are not stored.
+
+Callers call the ``write_*`` methods in time order.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from pathlib import Path
+from types import TracebackType
+from typing import Any, Literal, Self
+
+import numpy as np
+from numpy.typing import NDArray
+from rosbags.interfaces import (
+    Connection,
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
+from rosbags.rosbag1 import Writer as Writer1
+from rosbags.rosbag2 import StoragePlugin
+from rosbags.rosbag2 import Writer as Writer2
+
+from lidar2xodr.errors import BagError
+from lidar2xodr.io.rosbag import make_typestore
+from lidar2xodr.model import DetectedObject, FloatArray, LidarFrame, Transform
+
+log = logging.getLogger(__name__)
+
+Storage = Literal["sqlite3", "mcap", "ros1"]
+LidarFormat = Literal["livox_pointcloud2", "generic_pointcloud2", "custom_msg"]
+
+_TRANSIENT_LOCAL = Qos(
+    QosHistory.KEEP_LAST,
+    1,
+    QosReliability.RELIABLE,
+    QosDurability.TRANSIENT_LOCAL,
+    QosTime(0, 0),
+    QosTime(0, 0),
+    QosLiveliness.AUTOMATIC,
+    QosTime(0, 0),
+    avoid_ros_namespace_conventions=False,
+)
+
+# PointField datatypes (sensor_msgs/PointField constants)
+_U8, _U16, _U32, _F32, _F64 = 2, 4, 6, 7, 8
+
+#: name, offset, datatype of the livox_ros_driver2 PointCloud2 layout (point_step 26)
+LIVOX_FIELDS: tuple[tuple[str, int, int], ...] = (
+    ("x", 0, _F32),
+    ("y", 4, _F32),
+    ("z", 8, _F32),
+    ("intensity", 12, _F32),
+    ("tag", 16, _U8),
+    ("line", 17, _U8),
+    ("timestamp", 18, _F64),
+)
+LIVOX_POINT_STEP = 26
+
+#: name, offset, datatype of the generic layout (point_step 32, t relative ns)
+GENERIC_FIELDS: tuple[tuple[str, int, int], ...] = (
+    ("intensity", 0, _F32),
+    ("x", 4, _F32),
+    ("y", 8, _F32),
+    ("z", 12, _F32),
+    ("ring", 16, _U16),
+    ("t", 20, _U32),
+)
+GENERIC_POINT_STEP = 32
+
+_MSGTYPES = {
+    "tf": "tf2_msgs/msg/TFMessage",
+    "pc2": "sensor_msgs/msg/PointCloud2",
+    "custom": "livox_ros_driver2/msg/CustomMsg",
+    "fix": "sensor_msgs/msg/NavSatFix",
+    "imu": "sensor_msgs/msg/Imu",
+    "odom": "nav_msgs/msg/Odometry",
+    "objects": "vision_msgs/msg/Detection3DArray",
+}
+
+
+class BagWriter:
+    """Context manager that writes one drive into a bag.
+
+    ``path``: the bag folder for ROS 2 (created by rosbags, the ``.db3`` / ``.mcap`` inside),
+    a ``.bag`` file for ROS 1. It must not exist yet.
+    """
+
+    def __init__(
+        self,
+        path: Path,
+        *,
+        storage: Storage = "sqlite3",
+        lidar_topic: str = "/livox/lidar",
+        fix_topic: str = "/gnss/fix",
+        imu_topic: str = "/imu/data",
+        objects_topic: str = "/perception/objects",
+        odom_topic: str = "/odom",
+        lidar_format: LidarFormat = "livox_pointcloud2",
+        big_endian: bool = False,
+    ) -> None:
+        if storage not in ("sqlite3", "mcap", "ros1"):
+            msg = f"{path}: unknown bag storage {storage!r} (sqlite3, mcap or ros1)"
+            raise BagError(msg)
+        if lidar_format not in ("livox_pointcloud2", "generic_pointcloud2", "custom_msg"):
+            msg = f"{path}: unknown LiDAR format {lidar_format!r}"
+            raise BagError(msg)
+        if big_endian and lidar_format != "generic_pointcloud2":
+            msg = f"{path}: big_endian is only supported with lidar_format='generic_pointcloud2'"
+            raise BagError(msg)
+        self.path = Path(path)
+        self.storage = storage
+        self.lidar_format = lidar_format
+        self.big_endian = big_endian
+        self._ros1 = storage == "ros1"
+        self._store = make_typestore(ros1=self._ros1)
+        self._topics = {
+            "tf": "/tf_static",
+            "lidar": lidar_topic,
+            "fix": fix_topic,
+            "imu": imu_topic,
+            "odom": odom_topic,
+            "objects": objects_topic,
+        }
+        self._writer: Writer1 | Writer2 | None = None
+        self._connections: dict[str, Connection] = {}
+        self._seq = 0
+
+    # ------------------------------------------------------------------ context manager
+    def __enter__(self) -> Self:
+        if self.path.exists():
+            msg = f"{self.path}: exists already, not overwriting"
+            raise BagError(msg)
+        if self._ros1:
+            self._writer = Writer1(self.path)
+        else:
+            plugin = StoragePlugin.MCAP if self.storage == "mcap" else StoragePlugin.SQLITE3
+            self._writer = Writer2(self.path, version=9, storage_plugin=plugin)
+        self._writer.open()
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        writer, self._writer = self._writer, None
+        if writer is not None:
+            writer.close()
+
+    # ------------------------------------------------------------------ plumbing
+    def _connection(self, key: str, msgtype: str) -> Connection:
+        conn = self._connections.get(key)
+        if conn is not None:
+            return conn
+        if self._writer is None:
+            msg = f"{self.path}: BagWriter used outside its 'with' block"
+            raise BagError(msg)
+        topic = self._topics["lidar" if key in ("pc2", "custom") else key]
+        if isinstance(self._writer, Writer1):
+            conn = self._writer.add_connection(
+                topic, msgtype, typestore=self._store, latching=1 if key == "tf" else None
+            )
+        else:
+            qos = [_TRANSIENT_LOCAL] if key == "tf" else []
+            conn = self._writer.add_connection(
+                topic, msgtype, typestore=self._store, offered_qos_profiles=qos
+            )
+        self._connections[key] = conn
+        return conn
+
+    def _write(self, key: str, time_ns: int, message: object) -> None:
+        msgtype = _MSGTYPES[key]
+        conn = self._connection(key, msgtype)
+        if self._ros1:
+            data = self._store.serialize_ros1(message, msgtype)
+        else:
+            data = self._store.serialize_cdr(message, msgtype)
+        assert self._writer is not None
+        self._writer.write(conn, int(time_ns), data)
+
+    def _t(self, name: str) -> Any:
+        return self._store.types[name]
+
+    def _header(self, time_ns: int, frame_id: str) -> Any:
+        stamp = self._t("builtin_interfaces/msg/Time")(
+            sec=int(time_ns) // 1_000_000_000, nanosec=int(time_ns) % 1_000_000_000
+        )
+        header = self._t("std_msgs/msg/Header")
+        if self._ros1:
+            self._seq += 1
+            return header(seq=self._seq, stamp=stamp, frame_id=frame_id)
+        return header(stamp=stamp, frame_id=frame_id)
+
+    def _vector3(self, values: FloatArray) -> Any:
+        x, y, z = (float(v) for v in values)
+        return self._t("geometry_msgs/msg/Vector3")(x=x, y=y, z=z)
+
+    def _quaternion(self, xyzw: FloatArray) -> Any:
+        x, y, z, w = (float(v) for v in xyzw)
+        return self._t("geometry_msgs/msg/Quaternion")(x=x, y=y, z=z, w=w)
+
+    def _pose(self, position_m: FloatArray, xyzw: FloatArray) -> Any:
+        x, y, z = (float(v) for v in position_m)
+        point = self._t("geometry_msgs/msg/Point")(x=x, y=y, z=z)
+        return self._t("geometry_msgs/msg/Pose")(position=point, orientation=self._quaternion(xyzw))
+
+    # ------------------------------------------------------------------ messages
+    def write_tf_static(self, transforms: Sequence[Transform], time_ns: int) -> None:
+        """``tf2_msgs/TFMessage`` on ``/tf_static`` (transient_local in ROS 2, latched in ROS 1).
+
+        Each :class:`Transform` maps ``child`` into ``parent`` (tf's header.frame_id = parent).
+        """
+        stamped = [
+            self._t("geometry_msgs/msg/TransformStamped")(
+                header=self._header(time_ns, tf.parent),
+                child_frame_id=tf.child,
+                transform=self._t("geometry_msgs/msg/Transform")(
+                    translation=self._vector3(tf.translation_m),
+                    rotation=self._quaternion(tf.rotation_xyzw),
+                ),
+            )
+            for tf in transforms
+        ]
+        self._write("tf", time_ns, self._t("tf2_msgs/msg/TFMessage")(transforms=stamped))
+
+    def write_lidar(self, frame: LidarFrame) -> None:
+        """One LiDAR message in ``lidar_format``; ``frame.frame_id`` is the header frame."""
+        if self.lidar_format == "custom_msg":
+            self._write("custom", frame.stamp_ns, self._custom_msg(frame))
+        else:
+            self._write("pc2", frame.stamp_ns, self._pointcloud2(frame))
+
+    def _pointcloud2(self, frame: LidarFrame) -> Any:
+        n = len(frame)
+        if self.lidar_format == "livox_pointcloud2":
+            fields, step = LIVOX_FIELDS, LIVOX_POINT_STEP
+            values: dict[str, NDArray[Any]] = {
+                "timestamp": frame.time_ns.astype(np.float64),
+                "tag": np.zeros(n, np.uint8),
+                "line": np.zeros(n, np.uint8),
+            }
+        else:
+            fields, step = GENERIC_FIELDS, GENERIC_POINT_STEP
+            rel_ns = frame.time_ns - frame.stamp_ns
+            if n and (rel_ns.min() < 0 or rel_ns.max() > np.iinfo(np.uint32).max):
+                msg = f"{self.path}: point times do not fit u32 ns after stamp {frame.stamp_ns}"
+                raise BagError(msg)
+            values = {"t": rel_ns.astype(np.uint32), "ring": np.zeros(n, np.uint16)}
+        xyz = np.asarray(frame.xyz_sensor_m, dtype=np.float32)
+        values.update(x=xyz[:, 0], y=xyz[:, 1], z=xyz[:, 2], intensity=frame.intensity)
+        endian = ">" if self.big_endian else "<"
+        codes = {_U8: "u1", _U16: "u2", _U32: "u4", _F32: "f4", _F64: "f8"}
+        dtype = np.dtype(
+            {
+                "names": [f[0] for f in fields],
+                "formats": [endian + codes[f[2]] for f in fields],
+                "offsets": [f[1] for f in fields],
+                "itemsize": step,
+            }
+        )
+        cloud = np.zeros(n, dtype=dtype)
+        for name, _, _ in fields:
+            cloud[name] = values[name]
+        point_field = self._t("sensor_msgs/msg/PointField")
+        return self._t("sensor_msgs/msg/PointCloud2")(
+            header=self._header(frame.stamp_ns, frame.frame_id),
+            height=1,
+            width=n,
+            fields=[point_field(name=a, offset=b, datatype=c, count=1) for a, b, c in fields],
+            is_bigendian=self.big_endian,
+            point_step=step,
+            row_step=step * n,
+            data=np.frombuffer(cloud.tobytes(), dtype=np.uint8),
+            is_dense=True,
+        )
+
+    def _custom_msg(self, frame: LidarFrame) -> Any:
+        rel_ns = frame.time_ns - frame.stamp_ns
+        if len(frame) and (rel_ns.min() < 0 or rel_ns.max() > np.iinfo(np.uint32).max):
+            msg = f"{self.path}: point times do not fit u32 ns after stamp {frame.stamp_ns}"
+            raise BagError(msg)
+        point = self._t("livox_ros_driver2/msg/CustomPoint")
+        refl = np.clip(np.rint(frame.intensity), 0, 255).astype(np.uint8)
+        xyz = np.asarray(frame.xyz_sensor_m, dtype=np.float32)
+        points = [
+            point(
+                offset_time=int(t),
+                x=float(p[0]),
+                y=float(p[1]),
+                z=float(p[2]),
+                reflectivity=int(r),
+                tag=0,
+                line=0,
+            )
+            for t, p, r in zip(rel_ns.tolist(), xyz, refl.tolist(), strict=True)
+        ]
+        return self._t("livox_ros_driver2/msg/CustomMsg")(
+            header=self._header(frame.stamp_ns, frame.frame_id),
+            timebase=int(frame.stamp_ns),
+            point_num=len(points),
+            lidar_id=0,
+            rsvd=np.zeros(3, np.uint8),
+            points=points,
+        )
+
+    def write_fix(  # noqa: PLR0917  (positional signature shared with the simulator)
+        self,
+        time_ns: int,
+        lat_deg: float,
+        lon_deg: float,
+        alt_m: float,
+        sigma_m: float,
+        frame_id: str = "base_link",
+    ) -> None:
+        """``sensor_msgs/NavSatFix``; ``sigma_m`` becomes a diagonal covariance (sigma² E, N, U)."""
+        status = self._t("sensor_msgs/msg/NavSatStatus")(status=0, service=1)
+        cov = np.zeros(9)
+        cov[[0, 4, 8]] = float(sigma_m) ** 2
+        msg = self._t("sensor_msgs/msg/NavSatFix")(
+            header=self._header(time_ns, frame_id),
+            status=status,
+            latitude=float(lat_deg),
+            longitude=float(lon_deg),
+            altitude=float(alt_m),
+            position_covariance=cov,
+            position_covariance_type=2,
+        )
+        self._write("fix", time_ns, msg)
+
+    def write_imu(
+        self,
+        time_ns: int,
+        orientation_xyzw: FloatArray,
+        angular_velocity_rps: FloatArray | None = None,
+        linear_acceleration_mps2: FloatArray | None = None,
+        frame_id: str = "base_link",
+    ) -> None:
+        """``sensor_msgs/Imu``; orientation of ``frame_id`` in ENU (REP-103)."""
+        zero = np.zeros(3)
+        msg = self._t("sensor_msgs/msg/Imu")(
+            header=self._header(time_ns, frame_id),
+            orientation=self._quaternion(orientation_xyzw),
+            orientation_covariance=np.zeros(9),
+            angular_velocity=self._vector3(
+                zero if angular_velocity_rps is None else angular_velocity_rps
+            ),
+            angular_velocity_covariance=np.zeros(9),
+            linear_acceleration=self._vector3(
+                zero if linear_acceleration_mps2 is None else linear_acceleration_mps2
+            ),
+            linear_acceleration_covariance=np.zeros(9),
+        )
+        self._write("imu", time_ns, msg)
+
+    def write_odometry(
+        self,
+        time_ns: int,
+        position_m: FloatArray,
+        orientation_xyzw: FloatArray,
+        frame_id: str = "map",
+        child_frame_id: str = "base_link",
+    ) -> None:
+        """``nav_msgs/Odometry``: pose of ``child_frame_id`` in ``frame_id``; zero twist."""
+        pose_cov = self._t("geometry_msgs/msg/PoseWithCovariance")(
+            pose=self._pose(position_m, orientation_xyzw), covariance=np.zeros(36)
+        )
+        twist = self._t("geometry_msgs/msg/Twist")(
+            linear=self._vector3(np.zeros(3)), angular=self._vector3(np.zeros(3))
+        )
+        twist_cov = self._t("geometry_msgs/msg/TwistWithCovariance")(
+            twist=twist, covariance=np.zeros(36)
+        )
+        msg = self._t("nav_msgs/msg/Odometry")(
+            header=self._header(time_ns, frame_id),
+            child_frame_id=child_frame_id,
+            pose=pose_cov,
+            twist=twist_cov,
+        )
+        self._write("odom", time_ns, msg)
+
+    def write_objects(
+        self,
+        time_ns: int,
+        objects: Sequence[DetectedObject],
+        frame_id: str = "base_link",
+    ) -> None:
+        """``vision_msgs/msg/Detection3DArray`` (see the module docstring for the mapping)."""
+        detections = [self._detection(time_ns, obj, frame_id) for obj in objects]
+        msg = self._t("vision_msgs/msg/Detection3DArray")(
+            header=self._header(time_ns, frame_id), detections=detections
+        )
+        self._write("objects", time_ns, msg)
+
+    def _detection(self, time_ns: int, obj: DetectedObject, frame_id: str) -> Any:
+        half = 0.5 * float(obj.yaw_rad)
+        xyzw = np.array([0.0, 0.0, np.sin(half), np.cos(half)])
+        pose = self._pose(obj.position_m, xyzw)
+        hypothesis = self._t("vision_msgs/msg/ObjectHypothesisWithPose")(
+            hypothesis=self._t("vision_msgs/msg/ObjectHypothesis")(
+                class_id=obj.class_name, score=1.0
+            ),
+            pose=self._t("geometry_msgs/msg/PoseWithCovariance")(
+                pose=pose, covariance=np.zeros(36)
+            ),
+        )
+        bbox = self._t("vision_msgs/msg/BoundingBox3D")(center=pose, size=self._vector3(obj.size_m))
+        return self._t("vision_msgs/msg/Detection3D")(
+            header=self._header(time_ns, frame_id),
+            results=[hypothesis],
+            bbox=bbox,
+            id=obj.track_id,
+        )

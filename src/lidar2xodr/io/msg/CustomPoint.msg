@@ -1,0 +1,13 @@
+# One Livox point (livox_ros_driver2/msg/CustomPoint and livox_ros_driver/msg/CustomPoint).
+# time of this point relative to CustomMsg.timebase, ns
+uint32 offset_time
+# position in the LiDAR frame, m
+float32 x
+float32 y
+float32 z
+# reflectivity 0-255 (0-150 diffuse, 151-255 retro-reflective)
+uint8 reflectivity
+# Livox tag bits
+uint8 tag
+# laser line number
+uint8 line
