@@ -1,4 +1,4 @@
-"""The ASAM OpenDRIVE checker (asam-qc-opendrive) run from its own venv (issue 6 item 7).
+"""The ASAM checkers (asam-qc-opendrive, asam-qc-openscenarioxml) run from their own venv.
 
 The checker pins old numpy/lxml, so it lives in a separate venv and runs as a subprocess:
 ``qc_opendrive -c config.xml``. The config names the input (``InputFile``) and the result file
@@ -25,7 +25,8 @@ log = logging.getLogger(__name__)
 
 QC_BIN_ENV = "LIDAR2XODR_QC_BIN"
 DEFAULT_QC_BIN = Path("/tmp/qcvenv/bin")
-_BUNDLE = "xodrBundle"
+_BUNDLES = {"qc_opendrive": "xodrBundle", "qc_openscenario": "xoscBundle"}
+_CHECKER_BY_SUFFIX = {".xodr": "qc_opendrive", ".xosc": "qc_openscenario"}
 _LEVELS: dict[str, Literal["error", "warning", "info"]] = {
     "1": "error",
     "2": "warning",
@@ -51,24 +52,24 @@ class QcIssue:
     message: str
 
 
-def qc_executable(qc_bin: Path | None = None) -> Path:
-    """``qc_opendrive`` in ``qc_bin``, else in $LIDAR2XODR_QC_BIN, else in /tmp/qcvenv/bin."""
+def qc_executable(qc_bin: Path | None = None, *, checker: str = "qc_opendrive") -> Path:
+    """``checker`` in ``qc_bin``, else in $LIDAR2XODR_QC_BIN, else in /tmp/qcvenv/bin."""
     folder = qc_bin or Path(os.environ.get(QC_BIN_ENV) or DEFAULT_QC_BIN)
-    exe = Path(folder) / "qc_opendrive"
+    exe = Path(folder) / checker
     if not exe.is_file():
         raise QcError(
-            f"qc_opendrive not found in {folder} (install asam-qc-opendrive in its own venv "
-            f"and set {QC_BIN_ENV} to its bin folder)"
+            f"{checker} not found in {folder} (install asam-qc-opendrive and "
+            f"asam-qc-openscenarioxml in their own venv and set {QC_BIN_ENV} to its bin folder)"
         )
     return exe
 
 
-def config_xml(xodr: Path, result_file: Path) -> str:
-    """The checker configuration: one input file, every rule of the OpenDRIVE bundle."""
+def config_xml(xodr: Path, result_file: Path, *, checker: str = "qc_opendrive") -> str:
+    """The checker configuration: one input file, every rule of the checker's bundle."""
     return (
         '<?xml version="1.0" encoding="UTF-8"?>\n<Config>\n'
         f'  <Param name="InputFile" value={quoteattr(str(xodr))}/>\n'
-        f'  <CheckerBundle application="{_BUNDLE}">\n'
+        f'  <CheckerBundle application="{_BUNDLES[checker]}">\n'
         f'    <Param name="resultFile" value={quoteattr(str(result_file))}/>\n'
         "  </CheckerBundle>\n</Config>\n"
     )
@@ -77,15 +78,16 @@ def config_xml(xodr: Path, result_file: Path) -> str:
 def run_asam_qc(
     xodr: Path, *, qc_bin: Path | None = None, timeout_s: float = 600.0
 ) -> list[QcIssue]:
-    """Check one OpenDRIVE file; every issue the checker reports, in report order."""
-    exe = qc_executable(qc_bin)
+    """Check one OpenDRIVE (.xodr) or OpenSCENARIO (.xosc) file; every issue, in report order."""
+    checker = _CHECKER_BY_SUFFIX.get(Path(xodr).suffix, "qc_opendrive")
+    exe = qc_executable(qc_bin, checker=checker)
     xodr = Path(xodr).resolve()
     if not xodr.is_file():
         raise QcError(f"{xodr}: no such file")
     with tempfile.TemporaryDirectory(prefix="lidar2xodr-qc-") as tmp:
         result = Path(tmp) / "result.xqar"
         config = Path(tmp) / "config.xml"
-        config.write_text(config_xml(xodr, result), encoding="utf-8")
+        config.write_text(config_xml(xodr, result, checker=checker), encoding="utf-8")
         try:
             proc = subprocess.run(
                 [str(exe), "-c", str(config)],
@@ -96,11 +98,11 @@ def run_asam_qc(
                 check=False,
             )
         except (OSError, subprocess.TimeoutExpired) as err:
-            raise QcError(f"{xodr}: qc_opendrive failed to run: {err}") from err
+            raise QcError(f"{xodr}: {checker} failed to run: {err}") from err
         if not result.is_file():
             tail = (proc.stderr or proc.stdout).strip().splitlines()[-3:]
             raise QcError(
-                f"{xodr}: qc_opendrive wrote no report (exit {proc.returncode}): {' | '.join(tail)}"
+                f"{xodr}: {checker} wrote no report (exit {proc.returncode}): {' | '.join(tail)}"
             )
         return parse_xqar(result)
 
