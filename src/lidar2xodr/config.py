@@ -65,6 +65,12 @@ class SegmentationConfig(_Frozen):
     merge_window_h: float = 8.0
     drop_above_sensor_m: float = 0.0
     lateral_margin_m: float = 1.0
+    layer_penalty_m: float = 10.0
+    continuity_gap_s: float = 1.0
+    frame_lead_s: float = 1.0
+    pose_margin_s: float = 1.0
+    default_lanes: int = 2
+    default_link_lanes: int = 1
 
 
 class ExtractionConfig(_Frozen):
@@ -89,6 +95,27 @@ class ExtractionConfig(_Frozen):
     dashed_share: float = 0.5
     distance_rule_min_markings: int = 4
     reference_spacing_m: float = 0.5
+    # Additions of the extraction stage (issue 5); not numbers of the paper unless noted.
+    diffuse_scale: float = 150.0  # Livox reflectivity 0-150 = 0-100 % diffuse reflectance
+    ground_window_m: float = 10.0  # distance window of one RANSAC plane (see ground.py)
+    ground_subsample: int = 1500
+    ground_max_tilt_deg: float = 15.0
+    line_ransac_iterations: int = 40
+    line_inlier_m: float = 0.1
+    max_marking_width_m: float = 0.8  # wider clusters are not paint (grass, vehicles)
+    search_radius_factor: float = 0.5  # ball radius = 0.5 x lane width (paper III-D)
+    solid_coverage: float = 0.7  # painted share of a stripe's span above which it is solid
+    border_max_misfit_m: float = 0.8
+    ambiguity_margin: float = 1.0
+    neighbour_match_m: float = 0.75
+    reference_window_m: float = 6.0  # half window of the robust local line fit
+    guide_bin_m: float = 10.0
+    direction_min_length_m: float = 2.0  # shorter markings take their neighbours' direction
+    direction_radius_m: float = 20.0
+    merge_gap_m: float = 2.0  # collinear cluster fragments closer than this are one marking
+    merge_lateral_m: float = 0.25
+    link_lateral_m: float = 0.5  # candidates this close to the search line: nearest ahead wins
+    seed: int = 0
 
 
 class ExportConfig(_Frozen):
@@ -100,6 +127,13 @@ class ExportConfig(_Frozen):
     flag_lateral_offset_m: float = 0.2
     date: str = "2024-01-01T00:00:00"
     ramp_length_m: float = 150.0
+    ramp_radius_m: float = 300.0
+    ramp_tail_length_m: float = 50.0
+    junction_length_m: float = 20.0
+    taper_length_m: float = 100.0
+    fit_residual_window_m: float = 10.0
+    min_piece_length_m: float = 5.0
+    max_piece_length_m: float = 300.0
 
 
 class EvaluationConfig(_Frozen):

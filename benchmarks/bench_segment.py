@@ -1,0 +1,248 @@
+"""Segmentation throughput and memory (issue 4 item 7), and the workspace point format.
+
+1. Writes synthetic drives with :class:`BagWriter` into ``benchmarks/work/`` (gitignored):
+   a straight motorway (nodes every 100 m) driven at 30 m/s, GNSS/INS at 50 Hz, Livox frames
+   at 10 Hz with ``--points`` points each (ground, 20 % above the sensor, |y| up to 30 m).
+2. Runs :func:`segment_drive` on each length in a fresh process and reports points/s, the
+   real-time factor (drive time / processing time) and the peak RSS of that process
+   (``resource.getrusage``): the peak must not grow with the drive length.
+3. Times the candidate point formats for one segment (uncompressed npz as written by the
+   workspace, compressed npz, one raw .npy per array; Parquet only if pyarrow is installed).
+
+Writes ``benchmarks/results/segment.md``.
+Run: ``python benchmarks/bench_segment.py [--lengths-km 1.5 3] [--points 5000]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import resource
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from lidar2xodr.config import load_config
+from lidar2xodr.geo import LocalFrame, map_to_enu_orientation
+from lidar2xodr.io.bag_writer import BagWriter
+from lidar2xodr.io.osm import write_osm
+from lidar2xodr.model import LidarFrame, OsmWay, Transform
+from lidar2xodr.segmentation.workspace import read_npz, write_npz
+
+HERE = Path(__file__).resolve().parent
+WORK = HERE / "work" / "segment"
+T0_NS = 1_700_000_000_000_000_000
+FRAME = LocalFrame(48.0, 9.0)
+SPEED_MPS = 30.0
+SENSOR = Transform("base_link", "livox_frame", np.array([1.5, 0.0, 1.8]), np.array([0, 0, 0, 1.0]))
+
+
+def write_inputs(folder: Path, length_m: float, points: int) -> tuple[Path, Path]:
+    """A straight eastbound road of ``length_m`` (+ 200 m) and a drive along it."""
+    if folder.exists():
+        shutil.rmtree(folder)
+    folder.mkdir(parents=True)
+    xs = np.arange(0.0, length_m + 200.0 + 1e-9, 100.0)
+    lat, lon = FRAME.to_latlon(xs, np.zeros_like(xs))
+    nodes = {i + 1: (float(a), float(b), {}) for i, (a, b) in enumerate(zip(lat, lon, strict=True))}
+    tags = {"highway": "motorway", "oneway": "yes", "lanes": "3"}
+    osm = folder / "map.osm"
+    write_osm(osm, nodes=nodes, ways=[OsmWay(1, tuple(nodes), tags)])
+    rng = np.random.default_rng(0)
+    bag = folder / "drive"
+    steps = int(length_m / SPEED_MPS * 50)
+    with BagWriter(bag) as writer:
+        writer.write_tf_static([SENSOR], T0_NS)
+        for k in range(steps):
+            t_ns = T0_NS + k * 20_000_000
+            x = 50.0 + SPEED_MPS * k * 0.02
+            la, lo = FRAME.to_latlon(x, 0.0)
+            quat = map_to_enu_orientation(np.array([0, 0, 0, 1.0]), la, lo, FRAME)
+            writer.write_fix(t_ns, float(la), float(lo), 300.0, 0.05)
+            writer.write_imu(t_ns, quat)
+            if k % 5 == 0:
+                writer.write_lidar(_frame(t_ns, rng, points))
+    return bag, osm
+
+
+def _frame(stamp_ns: int, rng: np.random.Generator, count: int) -> LidarFrame:
+    z = np.where(rng.random(count) < 0.2, 3.0, -1.8)
+    xyz = np.column_stack([rng.uniform(3, 60, count), rng.uniform(-30, 30, count), z])
+    intensity = rng.uniform(0, 150, count).astype(np.float32)
+    times = stamp_ns + np.linspace(0, 99_000_000, count).astype(np.int64)
+    return LidarFrame(stamp_ns, xyz.astype(np.float32), intensity, times, "livox_frame", True)
+
+
+def run_child(bag: Path, osm: Path, workspace: Path) -> None:
+    """In a fresh process: segment, then print timing and peak RSS as JSON."""
+    from lidar2xodr.pipeline import segment_drive
+
+    start = time.perf_counter()
+    store = segment_drive(
+        [bag], osm, workspace, config=load_config(profile="de_motorway"), force=True
+    )
+    elapsed = time.perf_counter() - start
+    records = store.manifest().values()
+    print(
+        json.dumps(
+            {
+                "seconds": elapsed,
+                "segments": len(records),
+                "frames": sum(r.frames for r in records),
+                "points_kept": sum(r.points for r in records),
+                "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+            }
+        )
+    )
+
+
+def measure_length(length_km: float, points: int) -> dict[str, float]:
+    folder = WORK / f"{length_km:g}km"
+    t0 = time.perf_counter()
+    bag, osm = write_inputs(folder, length_km * 1000.0, points)
+    write_s = time.perf_counter() - t0
+    out = subprocess.run(
+        [sys.executable, __file__, "--child", str(bag), str(osm), str(folder / "ws")],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
+    stats: dict[str, float] = json.loads(out.stdout.strip().splitlines()[-1])
+    drive_s = length_km * 1000.0 / SPEED_MPS
+    frames_read = int(drive_s * 10)
+    stats.update(
+        length_km=length_km,
+        drive_s=drive_s,
+        points_read=frames_read * points,
+        points_per_s=frames_read * points / stats["seconds"],
+        realtime_factor=drive_s / stats["seconds"],
+        bag_write_s=write_s,
+    )
+    return stats
+
+
+def measure_formats(count: int) -> list[tuple[str, float, float, float]]:
+    """(format, write s, read s, MB) for one segment of ``count`` points."""
+    rng = np.random.default_rng(1)
+    arrays = {
+        "xyz_sensor_m": rng.uniform(-50, 50, (count, 3)).astype(np.float32),
+        "intensity": rng.uniform(0, 150, count).astype(np.float32),
+        "time_ns": T0_NS + np.sort(rng.integers(0, 10**10, count)),
+    }
+    rows: list[tuple[str, float, float, float]] = []
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+
+        def timed(name: str, write: object, read: object, paths: list[Path]) -> None:
+            t0 = time.perf_counter()
+            write()  # type: ignore[operator]
+            t1 = time.perf_counter()
+            read()  # type: ignore[operator]
+            t2 = time.perf_counter()
+            size = sum(p.stat().st_size for p in paths) / 1e6
+            rows.append((name, t1 - t0, t2 - t1, size))
+
+        npz = folder / "a.npz"
+        timed(
+            "npz, stored (workspace)", lambda: write_npz(npz, arrays), lambda: read_npz(npz), [npz]
+        )
+        npzc = folder / "b.npz"
+        timed(
+            "npz, deflate (np.savez_compressed)",
+            lambda: np.savez_compressed(npzc, **arrays),
+            lambda: dict(np.load(npzc)),
+            [npzc],
+        )
+        raw = [folder / f"{k}.npy" for k in arrays]
+        timed(
+            "raw .npy per array",
+            lambda: [np.save(p, arrays[p.stem]) for p in raw],
+            lambda: [np.load(p) for p in raw],
+            raw,
+        )
+        try:
+            import pyarrow as pa  # type: ignore[import-not-found]
+            import pyarrow.parquet as pq  # type: ignore[import-not-found]
+        except ImportError:
+            rows.append(
+                (
+                    "Parquet (pyarrow not installed: not measured)",
+                    float("nan"),
+                    float("nan"),
+                    float("nan"),
+                )
+            )
+        else:
+            pqf = folder / "c.parquet"
+            table = pa.table(
+                {
+                    "x": arrays["xyz_sensor_m"][:, 0],
+                    "y": arrays["xyz_sensor_m"][:, 1],
+                    "z": arrays["xyz_sensor_m"][:, 2],
+                    "intensity": arrays["intensity"],
+                    "time_ns": arrays["time_ns"],
+                }
+            )
+            timed(
+                "Parquet (pyarrow)",
+                lambda: pq.write_table(table, pqf),
+                lambda: pq.read_table(pqf),
+                [pqf],
+            )
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--lengths-km", type=float, nargs="+", default=[1.5, 3.0])
+    parser.add_argument("--points", type=int, default=5000, help="points per LiDAR frame")
+    parser.add_argument("--format-points", type=int, default=1_000_000)
+    parser.add_argument("--child", nargs=3, metavar=("BAG", "OSM", "WS"), help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.child:
+        run_child(*(Path(p) for p in args.child))
+        return
+    lengths = [measure_length(km, args.points) for km in args.lengths_km]
+    formats = measure_formats(args.format_points)
+    lines = [
+        "# Segmentation benchmark (benchmarks/bench_segment.py)",
+        "",
+        f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores "
+        f"(shared), Python {platform.python_version()}. Synthetic drive at {SPEED_MPS:g} m/s, "
+        f"GNSS/INS 50 Hz, LiDAR 10 Hz x {args.points} points, one sqlite3 bag; segment_drive "
+        "in a fresh process (read poses, match, stream + reduce + route LiDAR, write).",
+        "",
+        "| drive km | drive s | segments | points read | points kept | time s | points/s "
+        "| real-time factor | peak RSS MB |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    lines += [
+        f"| {s['length_km']:g} | {s['drive_s']:.0f} | {s['segments']:.0f} "
+        f"| {s['points_read']:.0f} | "
+        f"{s['points_kept']:.0f} | {s['seconds']:.1f} | {s['points_per_s'] / 1e6:.2f} M | "
+        f"{s['realtime_factor']:.1f} | {s['peak_rss_mb']:.0f} |"
+        for s in lengths
+    ]
+    lines += [
+        "",
+        f"Point format for one segment of {args.format_points} points "
+        "(xyz float32, intensity float32, time int64):",
+        "",
+        "| format | write s | read s | MB |",
+        "| --- | --- | --- | --- |",
+    ]
+    lines += [f"| {n} | {w:.3f} | {r:.3f} | {mb:.1f} |" for n, w, r, mb in formats]
+    out = HERE / "results" / "segment.md"
+    out.write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,323 @@
+"""Map matching: every GNSS timestep to one directed OSM edge (paper III-B).
+
+The paper matches each timestep on its own and admits mismatches on overpasses. We keep the
+per-timestep score but add what a driver knows, and decode the whole sequence at once:
+
+1. **Candidates**: directed edges of the road classes within ``radius_m`` of the vehicle's
+   map-frame position (a shapely ``STRtree`` of the edges as line segments, map frame).
+2. **Heading gate**: the edge direction (from node to to node, driving direction) must agree
+   with the vehicle yaw within ``heading_tolerance_deg``. This removes the opposite
+   carriageway (parallel, a few metres away) and roads crossing on an overpass.
+3. **Score** of a candidate at one timestep, in metres:
+   ``distance_weight * distance_m + heading_weight_m_per_rad * |heading error|``.
+4. **Continuity**: moving from edge *a* at one timestep to edge *b* at the next is free when
+   *b* is *a*, a successor of *a* (``b.from_node`` is ``a.to_node`` or the end of one of *a*'s
+   successors, so a short edge may be skipped) or a predecessor of *a*
+   (``b.to_node == a.from_node``, GNSS noise near a node). Any other change costs
+   ``continuity_penalty_m``, plus ``layer_penalty_m`` when the two edges lie on different
+   levels: OSM ``layer`` (``bridge`` counts as +1 and ``tunnel`` as -1 where no layer is
+   given). A vehicle only changes level along connected roads, so a shallow overpass that
+   passes the heading gate is still not taken.
+5. **Decoding**: the sum of scores and transition costs is minimised over each run of
+   consecutive timesteps with candidates (min-sum dynamic programming). Unlike a greedy
+   choice, an early wrong pick at a diverge cannot lock the match onto the wrong branch.
+   A run ends where no candidate passes the gate or the time gap exceeds
+   ``continuity_gap_s``.
+
+Timesteps without any candidate are reported as unmatched (``edge_index == -1``), counted and
+logged; they are never guessed.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Collection
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+
+from lidar2xodr.geo import LocalFrame, yaw_of
+from lidar2xodr.model import FloatArray, IntArray, OsmEdge, OsmNetwork, PoseSeries
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True, slots=True)
+class MatchResult:
+    """The matched edge of every timestep of one pose series.
+
+    ``time_ns``: (N,) int64, the poses' times. ``edge_index``: (N,) int64 index into
+    ``network.edges``, -1 = unmatched. ``distance_m``: (N,) float64 horizontal distance to the
+    matched edge (NaN when unmatched). ``heading_error_rad``: (N,) float64 signed difference
+    edge direction - vehicle yaw, wrapped to (-pi, pi] (NaN when unmatched).
+    """
+
+    time_ns: IntArray
+    edge_index: IntArray
+    distance_m: FloatArray
+    heading_error_rad: FloatArray
+
+    def __len__(self) -> int:
+        return int(self.edge_index.shape[0])
+
+    @property
+    def unmatched_count(self) -> int:
+        return int(np.count_nonzero(self.edge_index < 0))
+
+    @property
+    def matched_share(self) -> float:
+        """Share of timesteps with a match (1.0 for an empty series)."""
+        if len(self) == 0:
+            return 1.0
+        return 1.0 - self.unmatched_count / len(self)
+
+
+def edge_coordinates(network: OsmNetwork, frame: LocalFrame) -> FloatArray:
+    """(E, 4) float64 map-frame ``x0, y0, x1, y1`` (from node, to node) of every edge."""
+    if not network.edges:
+        return np.zeros((0, 4))
+    lat = np.array([[e.from_lat_deg, e.to_lat_deg] for e in network.edges])
+    lon = np.array([[e.from_lon_deg, e.to_lon_deg] for e in network.edges])
+    x, y = frame.to_xy(lat.ravel(), lon.ravel())
+    x, y = x.reshape(-1, 2), y.reshape(-1, 2)
+    return np.stack([x[:, 0], y[:, 0], x[:, 1], y[:, 1]], axis=-1)
+
+
+def edge_level(edge: OsmEdge) -> int:
+    """Vertical level of an edge: OSM ``layer``, else +1 for a bridge, -1 for a tunnel."""
+    if edge.layer != 0:
+        return edge.layer
+    if edge.bridge:
+        return 1
+    if edge.tunnel:
+        return -1
+    return 0
+
+
+def match_trajectory(
+    poses: PoseSeries,
+    network: OsmNetwork,
+    frame: LocalFrame,
+    *,
+    radius_m: float,
+    heading_tolerance_deg: float,
+    distance_weight: float,
+    heading_weight_m_per_rad: float,
+    continuity_penalty_m: float,
+    layer_penalty_m: float = 10.0,
+    continuity_gap_s: float = 1.0,
+    road_classes: Collection[str] | None = None,
+) -> MatchResult:
+    """Match every pose (map frame, see :mod:`lidar2xodr.geo`) to a directed OSM edge.
+
+    The rule is in the module docstring. ``road_classes`` limits the candidates to edges
+    with these ``highway`` values (all edges when None).
+    """
+    n = len(poses)
+    candidates = _candidates(
+        poses,
+        network,
+        frame,
+        radius_m=radius_m,
+        heading_tolerance_rad=math.radians(heading_tolerance_deg),
+        distance_weight=distance_weight,
+        heading_weight_m_per_rad=heading_weight_m_per_rad,
+        road_classes=road_classes,
+    )
+    transitions = _Transitions(
+        network, continuity_penalty_m=continuity_penalty_m, layer_penalty_m=layer_penalty_m
+    )
+    chosen = np.full(n, -1, dtype=np.int64)
+    gap_ns = int(continuity_gap_s * 1e9)
+    for run in _runs(candidates, poses.time_ns, gap_ns):
+        _decode_run(run, candidates, transitions, chosen)
+    result = _result(poses.time_ns, chosen, candidates)
+    if result.unmatched_count:
+        log.warning(
+            "%d of %d timesteps unmatched (no edge within %.1f m and %.0f deg of the heading)",
+            result.unmatched_count,
+            n,
+            radius_m,
+            heading_tolerance_deg,
+        )
+    return result
+
+
+# --------------------------------------------------------------------------- candidates
+@dataclass(frozen=True, slots=True)
+class _Candidates:
+    """Candidate pairs sorted by timestep: ``offsets[t]:offsets[t+1]`` belong to timestep t."""
+
+    offsets: IntArray
+    edge: IntArray
+    cost: FloatArray
+    distance_m: FloatArray
+    heading_error_rad: FloatArray
+
+    def count(self, t: int) -> int:
+        return int(self.offsets[t + 1] - self.offsets[t])
+
+    def at(self, t: int) -> slice:
+        return slice(int(self.offsets[t]), int(self.offsets[t + 1]))
+
+
+def _candidates(
+    poses: PoseSeries,
+    network: OsmNetwork,
+    frame: LocalFrame,
+    *,
+    radius_m: float,
+    heading_tolerance_rad: float,
+    distance_weight: float,
+    heading_weight_m_per_rad: float,
+    road_classes: Collection[str] | None,
+) -> _Candidates:
+    n = len(poses)
+    coords = edge_coordinates(network, frame)
+    allowed = np.array(
+        [road_classes is None or e.highway in road_classes for e in network.edges], dtype=bool
+    )
+    usable = np.flatnonzero(allowed)
+    if n == 0 or usable.size == 0:
+        empty_i = np.zeros(0, dtype=np.int64)
+        empty_f = np.zeros(0)
+        return _Candidates(np.zeros(n + 1, dtype=np.int64), empty_i, empty_f, empty_f, empty_f)
+    lines = shapely.linestrings(coords[usable].reshape(-1, 2, 2))
+    tree = shapely.STRtree(lines)
+    xy = poses.position_m[:, :2]
+    pairs = tree.query(shapely.points(xy), predicate="dwithin", distance=radius_m)
+    step, edge = pairs[0].astype(np.int64), usable[pairs[1]].astype(np.int64)
+    distance = _point_segment_distance(xy[step], coords[edge])
+    edge_heading = np.arctan2(coords[edge, 3] - coords[edge, 1], coords[edge, 2] - coords[edge, 0])
+    heading_error = _wrap(edge_heading - yaw_of(poses.rotation_xyzw)[step])
+    keep = (np.abs(heading_error) <= heading_tolerance_rad) & (distance <= radius_m)
+    step, edge, distance, heading_error = (
+        step[keep],
+        edge[keep],
+        distance[keep],
+        heading_error[keep],
+    )
+    cost = distance_weight * distance + heading_weight_m_per_rad * np.abs(heading_error)
+    order = np.lexsort((edge, step))
+    step, edge, cost = step[order], edge[order], cost[order]
+    offsets = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(step, minlength=n), out=offsets[1:])
+    return _Candidates(offsets, edge, cost, distance[order], heading_error[order])
+
+
+def _point_segment_distance(xy: FloatArray, segments: FloatArray) -> FloatArray:
+    """Horizontal distance of points (M, 2) to line segments (M, 4) x0, y0, x1, y1."""
+    start, end = segments[:, :2], segments[:, 2:]
+    along = end - start
+    length_sq = np.maximum(np.einsum("ij,ij->i", along, along), 1e-12)
+    t = np.clip(np.einsum("ij,ij->i", xy - start, along) / length_sq, 0.0, 1.0)
+    nearest = start + t[:, None] * along
+    return np.asarray(np.hypot(*(xy - nearest).T), dtype=np.float64)
+
+
+def _wrap(angle_rad: FloatArray) -> FloatArray:
+    return np.asarray(np.pi - np.mod(np.pi - angle_rad, 2 * np.pi), dtype=np.float64)
+
+
+# --------------------------------------------------------------------------- decoding
+class _Transitions:
+    """Cost of moving from one edge to another between consecutive timesteps (rule 4)."""
+
+    def __init__(
+        self, network: OsmNetwork, *, continuity_penalty_m: float, layer_penalty_m: float
+    ) -> None:
+        self._edges = network.edges
+        self._penalty_m = continuity_penalty_m
+        self._layer_penalty_m = layer_penalty_m
+        outgoing: dict[int, list[int]] = {}
+        for e in network.edges:
+            outgoing.setdefault(e.from_node, []).append(e.to_node)
+        self._outgoing = outgoing
+        self._cache: dict[tuple[int, int], float] = {}
+        self._matrices: dict[tuple[bytes, bytes], FloatArray] = {}
+
+    def cost(self, a: int, b: int) -> float:
+        key = (a, b)
+        cached = self._cache.get(key)
+        if cached is None:
+            cached = self._cache[key] = self._compute(a, b)
+        return cached
+
+    def _compute(self, a: int, b: int) -> float:
+        if a == b:
+            return 0.0
+        ea, eb = self._edges[a], self._edges[b]
+        reachable = {ea.to_node, *self._outgoing.get(ea.to_node, ())}
+        if eb.from_node in reachable or eb.to_node == ea.from_node:
+            return 0.0
+        layer = self._layer_penalty_m if edge_level(ea) != edge_level(eb) else 0.0
+        return self._penalty_m + layer
+
+    def matrix(self, previous: IntArray, current: IntArray) -> FloatArray:
+        """(K_prev, K_cur) transition costs, cached per pair of candidate sets."""
+        key = (previous.tobytes(), current.tobytes())
+        cached = self._matrices.get(key)
+        if cached is None:
+            cached = np.array([[self.cost(int(a), int(b)) for b in current] for a in previous])
+            self._matrices[key] = cached
+        return cached
+
+
+def _runs(candidates: _Candidates, time_ns: IntArray, gap_ns: int) -> list[tuple[int, int]]:
+    """Half-open index ranges of consecutive timesteps that all have candidates."""
+    has = np.diff(candidates.offsets) > 0
+    breaks = ~has.copy()
+    runs: list[tuple[int, int]] = []
+    start: int | None = None
+    for t in range(len(has)):
+        if breaks[t]:
+            if start is not None:
+                runs.append((start, t))
+            start = None
+            continue
+        if start is not None and time_ns[t] - time_ns[t - 1] > gap_ns:
+            runs.append((start, t))
+            start = t
+        elif start is None:
+            start = t
+    if start is not None:
+        runs.append((start, len(has)))
+    return runs
+
+
+def _decode_run(
+    run: tuple[int, int],
+    candidates: _Candidates,
+    transitions: _Transitions,
+    chosen: IntArray,
+) -> None:
+    """Min-sum decoding of one run; writes the chosen candidate position into ``chosen``."""
+    first, stop = run
+    accumulated = candidates.cost[candidates.at(first)].copy()
+    back: list[IntArray] = []
+    for t in range(first + 1, stop):
+        previous = candidates.edge[candidates.at(t - 1)]
+        current = candidates.edge[candidates.at(t)]
+        total = accumulated[:, None] + transitions.matrix(previous, current)
+        best = np.argmin(total, axis=0)
+        back.append(best)
+        accumulated = total[best, np.arange(current.size)] + candidates.cost[candidates.at(t)]
+    position = int(np.argmin(accumulated))
+    for t in range(stop - 1, first - 1, -1):
+        chosen[t] = candidates.offsets[t] + position
+        if t > first:
+            position = int(back[t - first - 1][position])
+
+
+def _result(time_ns: IntArray, chosen: IntArray, candidates: _Candidates) -> MatchResult:
+    matched = chosen >= 0
+    pick = chosen[matched]
+    edge_index = np.full(chosen.shape, -1, dtype=np.int64)
+    distance = np.full(chosen.shape, np.nan)
+    heading = np.full(chosen.shape, np.nan)
+    edge_index[matched] = candidates.edge[pick]
+    distance[matched] = candidates.distance_m[pick]
+    heading[matched] = candidates.heading_error_rad[pick]
+    return MatchResult(time_ns.copy(), edge_index, distance, heading)

@@ -1,0 +1,495 @@
+"""The workspace: one folder holding the segments of a drive and their results (paper III-B).
+
+Segments are independent units of work: a worker reads one segment's inputs and writes one
+result file; only the parent process writes the manifest, so there are no races. Every file
+is written atomically (a temporary file in the same folder, then ``os.replace``), so a run
+killed at any moment leaves only complete files behind.
+
+Layout::
+
+    DIR/workspace.json        format tag, map frame, input fingerprint
+    DIR/config.toml           the resolved config (lidar2xodr.config.dump_config)
+    DIR/network.json          the OSM network the segments refer to
+    DIR/manifest.json         one SegmentRecord per segment, in time order
+    DIR/segments/<id>.json    the Segment (OSM edge and attributes, passes, origin)
+    DIR/segments/<id>.npz     its poses, extrinsic and reduced points (SegmentData)
+    DIR/results/<id>.json     the SegmentResult (scalars, stripes) ...
+    DIR/results/<id>.npz      ... and its arrays
+
+Arrays go into uncompressed ``.npz`` archives written with a fixed zip timestamp, so equal
+data gives byte-equal files (``benchmarks/bench_segment.py`` measured the alternatives).
+Floats in JSON are written with ``repr``, so every value round-trips exactly.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+import zipfile
+from collections.abc import Iterable, Iterator, Mapping
+from contextlib import contextmanager
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+from typing import Any, BinaryIO, Self
+
+import numpy as np
+from numpy.typing import NDArray
+
+from lidar2xodr.config import Config, dump_config, load_config
+from lidar2xodr.errors import ConfigError, WorkspaceError
+from lidar2xodr.geo import LocalFrame
+from lidar2xodr.model import (
+    OsmEdge,
+    OsmNetwork,
+    OsmWay,
+    Pass,
+    PoseSeries,
+    Segment,
+    SegmentData,
+    SegmentResult,
+    SegmentStatus,
+    Stripe,
+    Transform,
+)
+
+FORMAT = "lidar2xodr-workspace"
+VERSION = 1
+_ZIP_TIME = (1980, 1, 1, 0, 0, 0)
+
+
+@dataclass(frozen=True, slots=True)
+class SegmentRecord:
+    """One manifest line: what the segment is, how much data it has, and its state.
+
+    ``passes``/``frames``/``points``: counts kept in the workspace; ``stripes``: stripes found
+    by extraction; ``time_s``: processing time of the last run (0 when not run or failed).
+    """
+
+    id: str
+    way_id: int
+    edge_id: str
+    length_m: float
+    passes: int
+    frames: int
+    points: int
+    status: SegmentStatus = SegmentStatus.PENDING
+    reason: str = ""
+    flags: tuple[str, ...] = ()
+    stripes: int = 0
+    time_s: float = 0.0
+
+    def to_json(self) -> dict[str, Any]:
+        data = asdict(self)
+        data["status"] = str(self.status)
+        data["flags"] = list(self.flags)
+        return data
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any]) -> Self:
+        return cls(
+            **{
+                **data,
+                "status": SegmentStatus(data["status"]),
+                "flags": tuple(data.get("flags", ())),
+            }
+        )
+
+
+class Workspace:
+    """A workspace folder; create it with :meth:`create`, reopen it with :meth:`open`."""
+
+    def __init__(self, path: Path, *, config: Config, frame: LocalFrame, info: dict[str, Any]):
+        self._path = path
+        self._config = config
+        self._frame = frame
+        self._info = info
+        self._network: OsmNetwork | None = None
+
+    # ----------------------------------------------------------------------- lifecycle
+    @classmethod
+    def create(
+        cls,
+        path: Path,
+        *,
+        config: Config,
+        frame: LocalFrame,
+        network: OsmNetwork,
+        inputs: Mapping[str, Any] | None = None,
+        overwrite: bool = False,
+    ) -> Workspace:
+        """A new, empty workspace in ``path`` (created if missing).
+
+        An existing workspace there is an error unless ``overwrite``; then its segments,
+        results and manifest are removed (nothing else in the folder is touched).
+        """
+        path = Path(path)
+        if (path / "workspace.json").exists():
+            if not overwrite:
+                raise WorkspaceError(f"{path}: already a workspace; use --force to rebuild it")
+            for sub in ("segments", "results"):
+                shutil.rmtree(path / sub, ignore_errors=True)
+            (path / "manifest.json").unlink(missing_ok=True)
+        (path / "segments").mkdir(parents=True, exist_ok=True)
+        (path / "results").mkdir(exist_ok=True)
+        info: dict[str, Any] = {
+            "format": FORMAT,
+            "version": VERSION,
+            "frame": {"lat0_deg": frame.lat0_deg, "lon0_deg": frame.lon0_deg},
+            "proj": frame.proj_string,
+            "inputs": dict(inputs or {}),
+        }
+        _write_text(path / "config.toml", dump_config(config))
+        _write_json(path / "network.json", network_to_json(network))
+        _write_json(path / "manifest.json", {"format": FORMAT, "segments": []})
+        _write_json(path / "workspace.json", info)
+        workspace = cls(path, config=config, frame=frame, info=info)
+        workspace._network = network
+        return workspace
+
+    @classmethod
+    def open(cls, path: Path | str) -> Workspace:
+        """The workspace in ``path``; WorkspaceError when the folder is not one."""
+        path = Path(path)
+        info = _read_json(path / "workspace.json", what=f"{path}: not a lidar2xodr workspace")
+        if info.get("format") != FORMAT:
+            raise WorkspaceError(
+                f"{path}: not a lidar2xodr workspace (format {info.get('format')!r})"
+            )
+        try:
+            config = load_config(path / "config.toml")
+        except ConfigError as err:
+            raise WorkspaceError(f"{path}: config.toml is invalid: {err}") from err
+        frame = LocalFrame(info["frame"]["lat0_deg"], info["frame"]["lon0_deg"])
+        return cls(path, config=config, frame=frame, info=info)
+
+    # ----------------------------------------------------------------------- properties
+    @property
+    def path(self) -> Path:
+        return self._path
+
+    @property
+    def config(self) -> Config:
+        return self._config
+
+    @property
+    def frame(self) -> LocalFrame:
+        return self._frame
+
+    @property
+    def inputs(self) -> dict[str, Any]:
+        """The input fingerprint given to :meth:`create`."""
+        return dict(self._info.get("inputs", {}))
+
+    @property
+    def segmented(self) -> bool:
+        """True once :meth:`mark_segmented` recorded that every segment was written."""
+        return bool(self._info.get("segmented", False))
+
+    def mark_segmented(self) -> None:
+        self._info = {**self._info, "segmented": True}
+        _write_json(self._path / "workspace.json", self._info)
+
+    @property
+    def network(self) -> OsmNetwork:
+        if self._network is None:
+            data = _read_json(self._path / "network.json", what=f"{self._path}: no network")
+            self._network = network_from_json(data)
+        return self._network
+
+    # ----------------------------------------------------------------------- segments
+    def segment_ids(self) -> list[str]:
+        """Ids of all segments, in time order (the manifest's order)."""
+        return list(self.manifest())
+
+    def _segment_file(self, segment_id: str, suffix: str, folder: str = "segments") -> Path:
+        if not segment_id or "/" in segment_id or segment_id.startswith("."):
+            raise WorkspaceError(f"{self._path}: invalid segment id {segment_id!r}")
+        return self._path / folder / f"{segment_id}{suffix}"
+
+    def read_segment(self, segment_id: str) -> Segment:
+        path = self._segment_file(segment_id, ".json")
+        return segment_from_json(_read_json(path, what=f"{self._path}: no segment {segment_id!r}"))
+
+    def write_segment(self, segment: Segment) -> None:
+        _write_json(self._segment_file(segment.id, ".json"), segment_to_json(segment))
+
+    def write_segment_data(self, data: SegmentData) -> None:
+        """The segment (JSON) and its poses, extrinsic and points (npz)."""
+        arrays: dict[str, NDArray[Any]] = {
+            "pose_time_ns": data.poses.time_ns,
+            "pose_position_m": data.poses.position_m,
+            "pose_rotation_xyzw": data.poses.rotation_xyzw,
+            "extrinsic_frames": np.array([data.extrinsic.parent, data.extrinsic.child]),
+            "extrinsic_translation_m": data.extrinsic.translation_m,
+            "extrinsic_rotation_xyzw": data.extrinsic.rotation_xyzw,
+            "xyz_sensor_m": data.xyz_sensor_m,
+            "intensity": data.intensity,
+            "time_ns": data.time_ns,
+        }
+        write_npz(self._segment_file(data.segment.id, ".npz"), arrays)
+        self.write_segment(data.segment)
+
+    def read_segment_data(self, segment_id: str) -> SegmentData:
+        segment = self.read_segment(segment_id)
+        arrays = read_npz(self._segment_file(segment_id, ".npz"))
+        try:
+            parent, child = (str(v) for v in arrays["extrinsic_frames"])
+            return SegmentData(
+                segment,
+                PoseSeries(
+                    arrays["pose_time_ns"],
+                    arrays["pose_position_m"],
+                    arrays["pose_rotation_xyzw"],
+                ),
+                Transform(
+                    parent,
+                    child,
+                    arrays["extrinsic_translation_m"],
+                    arrays["extrinsic_rotation_xyzw"],
+                ),
+                arrays["xyz_sensor_m"],
+                arrays["intensity"],
+                arrays["time_ns"],
+            )
+        except (KeyError, ValueError) as err:
+            raise WorkspaceError(f"{self._path}: segment {segment_id!r} data incomplete") from err
+
+    # ----------------------------------------------------------------------- results
+    def write_result(self, result: SegmentResult) -> None:
+        """The result of one segment (npz first, then the JSON that marks it complete)."""
+        arrays, meta = result_to_files(result)
+        write_npz(self._segment_file(result.segment_id, ".npz", "results"), arrays)
+        _write_json(self._segment_file(result.segment_id, ".json", "results"), meta)
+
+    def read_result(self, segment_id: str) -> SegmentResult | None:
+        """The stored result of a segment, None when it has none."""
+        meta_path = self._segment_file(segment_id, ".json", "results")
+        if not meta_path.exists():
+            return None
+        meta = _read_json(meta_path, what=f"{self._path}: result of {segment_id!r}")
+        arrays = read_npz(self._segment_file(segment_id, ".npz", "results"))
+        return result_from_files(arrays, meta)
+
+    def delete_result(self, segment_id: str) -> None:
+        for suffix in (".json", ".npz"):
+            self._segment_file(segment_id, suffix, "results").unlink(missing_ok=True)
+
+    # ----------------------------------------------------------------------- manifest
+    def manifest(self) -> dict[str, SegmentRecord]:
+        """Segment id -> record, in time order."""
+        data = _read_json(self._path / "manifest.json", what=f"{self._path}: no manifest")
+        try:
+            records = [SegmentRecord.from_json(r) for r in data["segments"]]
+        except (KeyError, TypeError, ValueError) as err:
+            raise WorkspaceError(f"{self._path}/manifest.json: malformed: {err}") from err
+        return {r.id: r for r in records}
+
+    def update_manifest(self, records: Iterable[SegmentRecord]) -> None:
+        """Replace or append records (new ids go to the end); written atomically."""
+        current = self.manifest()
+        for record in records:
+            current[record.id] = record
+        _write_json(
+            self._path / "manifest.json",
+            {"format": FORMAT, "segments": [r.to_json() for r in current.values()]},
+        )
+
+    def set_status(
+        self, segment_id: str, status: SegmentStatus, reason: str = "", **changes: Any
+    ) -> SegmentRecord:
+        """Change one record's status (and other fields); returns the new record."""
+        record = self.manifest().get(segment_id)
+        if record is None:
+            raise WorkspaceError(f"{self._path}: no segment {segment_id!r} in the manifest")
+        new = replace(record, status=status, reason=reason, **changes)
+        self.update_manifest([new])
+        return new
+
+
+# --------------------------------------------------------------------------- serialisation
+def transform_to_json(t: Transform) -> dict[str, Any]:
+    return {
+        "parent": t.parent,
+        "child": t.child,
+        "translation_m": [float(v) for v in t.translation_m],
+        "rotation_xyzw": [float(v) for v in t.rotation_xyzw],
+    }
+
+
+def transform_from_json(data: Mapping[str, Any]) -> Transform:
+    return Transform(
+        data["parent"],
+        data["child"],
+        np.array(data["translation_m"], dtype=np.float64),
+        np.array(data["rotation_xyzw"], dtype=np.float64),
+    )
+
+
+def edge_to_json(edge: OsmEdge) -> dict[str, Any]:
+    return asdict(edge)
+
+
+def edge_from_json(data: Mapping[str, Any]) -> OsmEdge:
+    return OsmEdge(**data)
+
+
+def segment_to_json(segment: Segment) -> dict[str, Any]:
+    return {
+        "id": segment.id,
+        "edge": edge_to_json(segment.edge),
+        "passes": [[p.bag, p.start_ns, p.end_ns] for p in segment.passes],
+        "length_m": segment.length_m,
+        "origin": transform_to_json(segment.origin),
+        "max_road_width_m": segment.max_road_width_m,
+    }
+
+
+def segment_from_json(data: Mapping[str, Any]) -> Segment:
+    try:
+        return Segment(
+            data["id"],
+            edge_from_json(data["edge"]),
+            tuple(Pass(str(b), int(s), int(e)) for b, s, e in data["passes"]),
+            float(data["length_m"]),
+            transform_from_json(data["origin"]),
+            float(data["max_road_width_m"]),
+        )
+    except (KeyError, TypeError, ValueError) as err:
+        raise WorkspaceError(f"segment {data.get('id')!r}: malformed JSON: {err}") from err
+
+
+def network_to_json(network: OsmNetwork) -> dict[str, Any]:
+    return {
+        "source": network.source,
+        "nodes": [[node, lat, lon] for node, (lat, lon) in network.nodes.items()],
+        "ways": [
+            {"id": w.id, "node_ids": list(w.node_ids), "tags": dict(w.tags)}
+            for w in network.ways.values()
+        ],
+        "edges": [edge_to_json(e) for e in network.edges],
+        "junction_nodes": [[node, dict(tags)] for node, tags in network.junction_nodes.items()],
+    }
+
+
+def network_from_json(data: Mapping[str, Any]) -> OsmNetwork:
+    return OsmNetwork(
+        ways={
+            int(w["id"]): OsmWay(int(w["id"]), tuple(w["node_ids"]), dict(w["tags"]))
+            for w in data["ways"]
+        },
+        nodes={int(n): (float(lat), float(lon)) for n, lat, lon in data["nodes"]},
+        edges=tuple(edge_from_json(e) for e in data["edges"]),
+        junction_nodes={int(n): dict(tags) for n, tags in data["junction_nodes"]},
+        source=str(data["source"]),
+    )
+
+
+def result_to_files(result: SegmentResult) -> tuple[dict[str, NDArray[Any]], dict[str, Any]]:
+    """A SegmentResult as npz arrays and JSON metadata."""
+    arrays: dict[str, NDArray[Any]] = {
+        "reference_m": result.reference_m,
+        "lane_widths_m": result.lane_widths_m,
+    }
+    for key, points in result.borders_m.items():
+        arrays[f"border_{key}"] = points
+    for i, stripe in enumerate(result.stripes):
+        arrays[f"stripe_{i}_centres_m"] = stripe.centres_m
+    meta = {
+        "segment_id": result.segment_id,
+        "status": str(result.status),
+        "reason": result.reason,
+        "quality": dict(result.quality),
+        "borders": [int(k) for k in result.borders_m],
+        "stripes": [
+            {
+                "marking_ids": list(s.marking_ids),
+                "kind": s.kind,
+                "border_index": s.border_index,
+                "width_m": s.width_m,
+            }
+            for s in result.stripes
+        ],
+    }
+    return arrays, meta
+
+
+def result_from_files(arrays: Mapping[str, NDArray[Any]], meta: Mapping[str, Any]) -> SegmentResult:
+    stripes = tuple(
+        Stripe(
+            arrays[f"stripe_{i}_centres_m"],
+            tuple(s["marking_ids"]),
+            s["kind"],
+            s["border_index"],
+            float(s["width_m"]),
+        )
+        for i, s in enumerate(meta["stripes"])
+    )
+    return SegmentResult(
+        meta["segment_id"],
+        arrays["reference_m"],
+        {int(k): arrays[f"border_{k}"] for k in meta["borders"]},
+        arrays["lane_widths_m"],
+        stripes,
+        dict(meta["quality"]),
+        SegmentStatus(meta["status"]),
+        meta["reason"],
+    )
+
+
+# --------------------------------------------------------------------------- atomic files
+@contextmanager
+def atomic_open(path: Path) -> Iterator[BinaryIO]:
+    """A binary file handle whose content replaces ``path`` only when the block succeeds."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            yield handle
+        Path(tmp).replace(path)  # atomic on POSIX (os.replace)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file in the same folder."""
+    with atomic_open(path) as handle:
+        handle.write(data)
+
+
+def _write_text(path: Path, text: str) -> None:
+    atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def _write_json(path: Path, data: Any) -> None:
+    _write_text(path, json.dumps(data, indent=1) + "\n")
+
+
+def _read_json(path: Path, *, what: str) -> Any:
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError as err:
+        raise WorkspaceError(f"{what} (missing {path.name})") from err
+    except (OSError, json.JSONDecodeError) as err:
+        raise WorkspaceError(f"{path}: unreadable: {err}") from err
+
+
+def write_npz(path: Path, arrays: Mapping[str, NDArray[Any]]) -> None:
+    """An uncompressed npz with a fixed timestamp (equal data -> equal bytes), atomic."""
+    with atomic_open(path) as handle, zipfile.ZipFile(handle, "w") as archive:
+        for name, array in arrays.items():
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_TIME)
+            with archive.open(info, "w", force_zip64=True) as member:
+                np.lib.format.write_array(member, np.ascontiguousarray(array), allow_pickle=False)
+
+
+def read_npz(path: Path) -> dict[str, NDArray[Any]]:
+    """All arrays of an npz file, loaded (no pickles)."""
+    try:
+        with np.load(path, allow_pickle=False) as archive:
+            return {name: archive[name] for name in archive.files}
+    except FileNotFoundError as err:
+        raise WorkspaceError(f"{path}: missing") from err
+    except (OSError, ValueError, zipfile.BadZipFile) as err:
+        raise WorkspaceError(f"{path}: unreadable: {err}") from err

@@ -1,0 +1,263 @@
+"""segment_drive on a small written bag, and run_segments on all three executors."""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+from collections.abc import Callable
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lidar2xodr.config import Config, load_config
+from lidar2xodr.errors import InputError, SegmentError, WorkspaceError
+from lidar2xodr.model import SegmentResult, SegmentStatus, Trajectory
+from lidar2xodr.pipeline import (
+    SegmentOutcome,
+    extract_task,
+    make_executor,
+    run_segments,
+    segment_drive,
+)
+from lidar2xodr.segmentation.reduce import height_mask
+from lidar2xodr.segmentation.workspace import Workspace
+from tests.segmentation import synthetic
+from tests.segmentation.tasks import mixed_task, ok_task
+
+EXIT_PATH = [(0.05, 0.0), (600.0, 0.0), (800.0, -30.0), (1000.0, -80.0)]
+
+
+@pytest.fixture(scope="module")
+def inputs(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    root = tmp_path_factory.mktemp("drive")
+    poses, _ = synthetic.drive(EXIT_PATH, speed_mps=40.0, noise_m=0.2, seed=4)
+    bag = synthetic.write_bag(root / "drive", poses, points_per_frame=200)
+    return bag, synthetic.write_map(root / "map.osm")
+
+
+@pytest.fixture(scope="module")
+def built(inputs: tuple[Path, Path], tmp_path_factory: pytest.TempPathFactory) -> Path:
+    bag, osm = inputs
+    path = tmp_path_factory.mktemp("built") / "ws"
+    segment_drive([bag], osm, path, config=load_config(profile="de_motorway"))
+    return path
+
+
+def copy_of(built: Path, tmp_path: Path, name: str = "ws") -> Workspace:
+    shutil.copytree(built, tmp_path / name)
+    return Workspace.open(tmp_path / name)
+
+
+def test_segment_drive_writes_reduced_segments_in_time_order(built: Path) -> None:
+    ws = Workspace.open(built)
+    ids = ws.segment_ids()
+    assert ids[:3] == ["w1-e0-f", "w1-e1-f", "w1-e2-f"]
+    assert ids[-2:] == ["w5-e0-f", "w5-e1-f"]
+    manifest = ws.manifest()
+    assert all(r.status is SegmentStatus.PENDING for r in manifest.values())
+    params = ws.config.segmentation
+    lead_ns = int(1e9 * params.frame_lead_s)
+    bag_start_ns = ws.read_segment(ids[0]).passes[0].start_ns
+    for segment_id in ids:
+        data = ws.read_segment_data(segment_id)
+        record = manifest[segment_id]
+        assert record.points == data.time_ns.size > 0
+        assert record.frames > 0
+        keep, y_base = height_mask(
+            data.xyz_sensor_m, extrinsic=data.extrinsic, drop_above_sensor_m=0.0
+        )
+        assert keep.all()  # nothing above the sensor survived
+        assert np.abs(y_base).max() <= data.segment.max_road_width_m + params.lateral_margin_m
+        p = data.segment.passes[0]
+        assert data.poses.time_ns[0] <= max(p.start_ns - lead_ns, bag_start_ns)
+        assert data.poses.time_ns[-1] >= p.end_ns
+        assert data.time_ns.min() >= p.start_ns - lead_ns
+    ramp = ws.read_segment("w5-e0-f")
+    assert ramp.max_road_width_m == pytest.approx(3.5)  # one link lane, no shoulder tag
+    assert not list((built / "segments").glob(".*"))  # no spill or temporary file left
+
+
+def test_unchanged_inputs_reuse_the_workspace_changed_ones_need_force(
+    inputs: tuple[Path, Path], built: Path, tmp_path: Path
+) -> None:
+    bag, osm = inputs
+    ws = copy_of(built, tmp_path)
+    config = load_config(profile="de_motorway")
+    stamp = (ws.path / "manifest.json").stat().st_mtime_ns
+    again = segment_drive([bag], osm, ws.path, config=config)
+    assert (again.path / "manifest.json").stat().st_mtime_ns == stamp
+    other = Config(
+        profile=config.profile,
+        segmentation=config.segmentation.model_copy(update={"lateral_margin_m": 0.0}),
+    )
+    with pytest.raises(WorkspaceError, match="built from other inputs; use --force"):
+        segment_drive([bag], osm, ws.path, config=other)
+    rebuilt = segment_drive([bag], osm, ws.path, config=other, force=True)
+    assert rebuilt.config.segmentation.lateral_margin_m == 0.0
+    assert rebuilt.segment_ids() == ws.segment_ids()
+
+
+@pytest.mark.parametrize(("gap_h", "merged"), [(2.0, True), (10.0, False)])
+def test_two_bags_merge_within_the_window_in_the_first_bags_sensor_frame(
+    tmp_path: Path, gap_h: float, merged: bool
+) -> None:
+    path = [(10.0, 0.0), (380.0, 0.0)]
+    first, _ = synthetic.drive(path, speed_mps=40.0)
+    start_ns = int(first.time_ns[0] + gap_h * 3600e9)
+    second, _ = synthetic.drive(path, speed_mps=40.0, start_ns=start_ns)
+    higher = replace(synthetic.EXTRINSIC, translation_m=np.array([1.5, 0.0, 1.9]))
+    bags = [
+        synthetic.write_bag(tmp_path / "b", second, points_per_frame=40, extrinsic=higher),
+        synthetic.write_bag(tmp_path / "a", first, points_per_frame=40),
+    ]
+    osm = synthetic.write_map(tmp_path / "map.osm")
+    ws = segment_drive(bags, osm, tmp_path / "ws", config=load_config(profile="de_motorway"))
+    ids = ws.segment_ids()
+    if merged:
+        assert ids == ["w1-e0-f", "w1-e1-f"]
+        data = ws.read_segment_data("w1-e0-f")
+        assert [p.bag for p in data.segment.passes] == [str(bags[1]), str(bags[0])]
+        later = data.time_ns >= start_ns - 10**9
+        assert later.any() and (~later).any()
+        # ground is 1.8 m below each sensor; bag b's sensor sits 0.1 m higher
+        np.testing.assert_allclose(data.xyz_sensor_m[~later, 2], -1.8, atol=1e-5)
+        np.testing.assert_allclose(data.xyz_sensor_m[later, 2], -1.7, atol=1e-5)
+        assert ws.manifest()["w1-e0-f"].passes == 2
+    else:
+        assert ids == ["w1-e0-f", "w1-e1-f", "w1-e0-f-p1", "w1-e1-f-p1"]
+        assert ws.read_segment("w1-e0-f-p1").passes[0].bag == str(bags[0])
+    assert not list((ws.path / "segments").glob(".*"))
+
+
+def test_input_errors_name_the_problem(
+    inputs: tuple[Path, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    bag, osm = inputs
+    config = load_config(profile="de_motorway")
+    with pytest.raises(InputError, match="no bag given"):
+        segment_drive([], osm, tmp_path / "ws", config=config)
+    with pytest.raises(InputError, match=re.escape("missing.osm: no such file")):
+        segment_drive([bag], tmp_path / "missing.osm", tmp_path / "ws", config=config)
+    far = tmp_path / "far.osm"
+    far.write_text(osm.read_text().replace('lon="9.', 'lon="11.'))
+    with pytest.raises(InputError, match=re.escape(f"no timestep matched an OSM edge of {far}")):
+        segment_drive([bag], far, tmp_path / "ws", config=config)
+    from lidar2xodr.io.rosbag import DriveReader
+
+    def no_fix(self: DriveReader) -> Trajectory:
+        return empty_trajectory
+
+    real = DriveReader([bag])  # an empty trajectory, as when every fix of a bag has status NO_FIX
+    empty_trajectory = real.read_trajectory().slice(slice(0, 0))
+    real.close()
+    monkeypatch.setattr(DriveReader, "read_trajectory", no_fix)
+    with pytest.raises(InputError, match=re.escape(f"{bag}: no usable GNSS pose")):
+        segment_drive([bag], osm, tmp_path / "ws", config=config)
+    with pytest.raises(InputError, match="--jobs must be at least 1, got 0"):
+        make_executor(jobs=0)
+    with pytest.raises(InputError, match="--dask-workers must be at least 1, got 0"):
+        make_executor(dask_workers=0)
+
+
+def state(ws: Workspace) -> tuple[dict[str, dict[str, object]], dict[str, bytes]]:
+    """Manifest without run times, and every result file's bytes."""
+    manifest = {k: {**r.to_json(), "time_s": None} for k, r in ws.manifest().items()}
+    files = {p.name: p.read_bytes() for p in sorted((ws.path / "results").iterdir())}
+    return manifest, files
+
+
+def test_failures_are_recorded_and_the_run_goes_on(built: Path, tmp_path: Path) -> None:
+    ws = copy_of(built, tmp_path)
+    outcomes = run_segments(ws, mixed_task, jobs=1)
+    manifest = ws.manifest()
+    assert set(outcomes) == set(manifest)
+    assert manifest["w5-e1-f"].status is SegmentStatus.FAILED
+    assert manifest["w5-e1-f"].reason == "w5-e1-f: no marking cluster at 25 % or 20 %"
+    assert manifest["w1-e1-f"].reason == "ZeroDivisionError: division by zero"
+    done = [k for k, r in manifest.items() if r.status is SegmentStatus.DONE]
+    assert len(done) == len(manifest) - 2
+    assert ws.read_result("w5-e1-f") is None
+    assert ws.read_result(done[0]) is not None
+    assert manifest["w1-e0-f"].stripes == len("w1-e0-f") % 3
+    # resume: only the failed ones run again; force runs all
+    assert set(run_segments(ws, ok_task, jobs=1)) == {"w5-e1-f", "w1-e1-f"}
+    assert run_segments(ws, ok_task, jobs=1) == {}
+    assert len(run_segments(ws, ok_task, ["w1-e0-f"], jobs=1, force=True)) == 1
+    with pytest.raises(WorkspaceError, match="unknown segments: nope"):
+        run_segments(ws, ok_task, ["nope"], jobs=1)
+
+
+class Killed(BaseException):
+    """Stands for the process being killed (not an Exception: not recorded as failed)."""
+
+
+def killer_after(count: int) -> Callable[[str, str], SegmentOutcome]:
+    calls = [0]
+
+    def task(workspace_path: str, segment_id: str) -> SegmentOutcome:
+        calls[0] += 1
+        if calls[0] > count:
+            raise Killed
+        return ok_task(workspace_path, segment_id)
+
+    return task
+
+
+def test_killed_and_restarted_run_ends_like_an_uninterrupted_one(
+    built: Path, tmp_path: Path
+) -> None:
+    straight = copy_of(built, tmp_path, "straight")
+    run_segments(straight, ok_task, jobs=1)
+    killed = copy_of(built, tmp_path, "killed")
+    with pytest.raises(Killed):
+        run_segments(killed, killer_after(2), jobs=1)
+    assert sum(r.status is SegmentStatus.DONE for r in killed.manifest().values()) == 2
+    rest = run_segments(killed, ok_task, jobs=1)
+    assert len(rest) == len(killed.segment_ids()) - 2
+    assert state(killed) == state(straight)
+
+
+def test_process_pool_and_dask_give_the_same_workspace_as_in_process(
+    built: Path, tmp_path: Path
+) -> None:
+    local = copy_of(built, tmp_path, "local")
+    run_segments(local, mixed_task, jobs=1)
+    pool = copy_of(built, tmp_path, "pool")
+    seen: list[tuple[str, float, float]] = []
+    run_segments(pool, mixed_task, jobs=2, progress=lambda *a: seen.append(a))
+    assert seen[-1] == ("segments", len(pool.segment_ids()), len(pool.segment_ids()))
+    dask = copy_of(built, tmp_path, "dask")
+    run_segments(dask, mixed_task, dask_workers=2)
+    assert state(pool) == state(local)
+    assert state(dask) == state(local)
+
+
+def test_extract_task_runs_extraction_and_writes_the_result(
+    built: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from lidar2xodr import extraction
+
+    ws = copy_of(built, tmp_path)
+
+    def fake(
+        data: object, *, profile: object, params: object, neighbours: object = ()
+    ) -> SegmentResult:
+        segment_id = data.segment.id  # type: ignore[attr-defined]
+        if segment_id.startswith("w5"):
+            raise SegmentError(f"{segment_id}: too few points")
+        return SegmentResult(segment_id, np.zeros((2, 3)), {}, np.array([3.75]), (), {"stripes": 3})
+
+    monkeypatch.setattr(extraction, "extract_segment", fake, raising=False)
+    outcome = extract_task(str(ws.path), "w1-e0-f")
+    assert outcome.status is SegmentStatus.DONE
+    assert outcome.quality == {"stripes": 3}
+    assert ws.read_result("w1-e0-f") is not None
+    with pytest.raises(SegmentError, match="w5-e0-f: too few points"):
+        extract_task(str(ws.path), "w5-e0-f")
+    run_segments(ws, extract_task, ["w5-e0-f"], jobs=1)
+    record = ws.manifest()["w5-e0-f"]
+    assert (record.status, record.reason) == (SegmentStatus.FAILED, "w5-e0-f: too few points")
+    assert json.loads((ws.path / "manifest.json").read_text())["format"] == "lidar2xodr-workspace"
