@@ -113,7 +113,8 @@ class ExtractionConfig(_Frozen):
     direction_min_length_m: float = 2.0  # shorter markings take their neighbours' direction
     direction_radius_m: float = 20.0
     merge_gap_m: float = 2.0  # collinear cluster fragments closer than this are one marking
-    merge_lateral_m: float = 0.25
+    merge_lateral_m: float = 0.4
+    absorb_lateral_m: float = 0.4  # chains on another chain's line are one stripe
     link_lateral_m: float = 0.5  # candidates this close to the search line: nearest ahead wins
     seed: int = 0
 

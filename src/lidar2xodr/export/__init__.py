@@ -1,0 +1,400 @@
+"""OpenDRIVE export of the per-segment results (paper III-H).
+
+The recipe (:func:`export_map`):
+
+1. stitch (:mod:`.stitch`): order segments by time and OSM relation into chains of ways,
+   list failures, bridge failed segments, append each successor's first point, flag lateral
+   offsets above the threshold;
+2. find exits / entries of each chain (:mod:`.junctions`) and cut the chain into roads: one
+   per OSM way, plus the junction's main connecting road at each ramp node;
+3. fit the chain's plan view (:mod:`.fit`): paramPoly3 pieces, end-weighted, C1 at every
+   joint and across linked roads, piece length by tolerance; elevation and superelevation
+   cubics per segment;
+4. lanes (:mod:`.roads`): laneOffset, widths, marks, sections, links;
+5. ramps as junctions with spiral placeholder roads; header (:mod:`.header`).
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from lidar2xodr.config import ExportConfig, Profile
+from lidar2xodr.errors import ConfigError
+from lidar2xodr.export.fit import (
+    PlanFit,
+    clip_cubics,
+    compact_cubics,
+    fit_plan_view,
+    fit_profile,
+    project_to_plan,
+)
+from lidar2xodr.export.header import make_header
+from lidar2xodr.export.junctions import (
+    RampGeometry,
+    RampSite,
+    find_ramps,
+    main_connection,
+    numbered,
+    ramp_roads,
+)
+from lidar2xodr.export.roads import ChainLayout, chain_layout, lane_sections_for, link_lane_ends
+from lidar2xodr.export.stitch import Chain, stitch_segments
+from lidar2xodr.geo import LocalFrame
+from lidar2xodr.geometry import eval_cubics
+from lidar2xodr.io.opendrive import Cubic, Junction, OpenDrive, Road, RoadLink
+from lidar2xodr.model import FloatArray, OsmNetwork, Segment, SegmentResult
+
+__all__ = ["ExportReport", "export_map"]
+
+log = logging.getLogger(__name__)
+
+_REV_MINOR = {"1.6": 6, "1.7": 7}
+
+
+@dataclass(frozen=True)
+class ExportReport:
+    """What the export did. ``flagged``: segment id -> reasons (review); ``failed``: segment
+    ids listed for manual work (bridged in the map where a neighbour was measured);
+    ``fit_residual_max_m`` / ``fit_residual_rms_m``: input reference points vs the fitted
+    plan view; ``geometries``: paramPoly3 pieces written."""
+
+    roads: int
+    junctions: int
+    driven_length_m: float
+    converted_length_m: float
+    flagged: Mapping[str, tuple[str, ...]]
+    failed: tuple[str, ...]
+    geometries: int = 0
+    fit_residual_max_m: float = 0.0
+    fit_residual_rms_m: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class _Span:
+    start_m: float
+    end_m: float
+    first_piece: int
+    site: RampSite | None  # set on the junction's main connecting road
+
+
+@dataclass
+class _Ids:
+    value: int = 0
+
+    def next(self) -> str:
+        self.value += 1
+        return str(self.value)
+
+
+@dataclass(frozen=True, slots=True)
+class _ChainOut:
+    roads: tuple[Road, ...]
+    junctions: tuple[Junction, ...]
+    residual_m: FloatArray
+
+
+def export_map(
+    results: Sequence[SegmentResult],
+    segments: Sequence[Segment],
+    network: OsmNetwork,
+    *,
+    frame: LocalFrame,
+    profile: Profile,
+    params: ExportConfig,
+    failed: Sequence[str] = (),
+    accuracy_m: float | None = None,
+) -> tuple[OpenDrive, ExportReport]:
+    """The OpenDRIVE map of all segments and what happened on the way (paper III-H)."""
+    if params.odr_version not in _REV_MINOR:
+        raise ConfigError(
+            f"export.odr_version {params.odr_version!r} not supported; use "
+            + " or ".join(sorted(_REV_MINOR))
+        )
+    stitched = stitch_segments(
+        results,
+        segments,
+        network,
+        frame=frame,
+        lane_width_m=profile.lanes.lane_width_m,
+        flag_lateral_offset_m=params.flag_lateral_offset_m,
+        failed=failed,
+    )
+    driven_ways = {s.edge.way_id for s in segments}
+    ids = _Ids()
+    roads: list[Road] = []
+    junctions: list[Junction] = []
+    residuals: list[FloatArray] = [np.zeros(0)]
+    for chain in stitched.chains:
+        out = _export_chain(chain, network, driven_ways, profile=profile, params=params, ids=ids)
+        roads.extend(out.roads)
+        junctions.extend(out.junctions)
+        residuals.append(out.residual_m)
+    header = make_header(
+        roads,
+        frame=frame,
+        date=params.date,
+        rev_minor=_REV_MINOR[params.odr_version],
+        accuracy_m=accuracy_m,
+    )
+    residual = np.concatenate(residuals)
+    report = ExportReport(
+        roads=len(roads),
+        junctions=len(junctions),
+        driven_length_m=stitched.driven_length_m,
+        converted_length_m=stitched.converted_length_m,
+        flagged=stitched.flagged,
+        failed=stitched.failed,
+        geometries=sum(len(r.plan_view) for r in roads),
+        fit_residual_max_m=float(residual.max(initial=0.0)),
+        fit_residual_rms_m=float(np.sqrt(np.mean(residual**2))) if residual.size else 0.0,
+    )
+    return OpenDrive(header, tuple(roads), tuple(junctions)), report
+
+
+# --------------------------------------------------------------------------- one chain
+def _chain_points(chain: Chain, end_weight: float) -> tuple[FloatArray, FloatArray, list[int]]:
+    """Concatenated points (N, 3), weights (N,) and the point index of each piece start
+    (plus the last point): the successor's first point is shared, not repeated."""
+    parts = [chain.pieces[0].points_m]
+    bounds = [0]
+    for piece in chain.pieces[1:]:
+        bounds.append(sum(len(p) for p in parts) - 1)
+        parts.append(piece.points_m[1:])
+    points = np.vstack(parts)
+    bounds.append(len(points) - 1)
+    weights = np.ones(len(points))
+    weights[bounds] = end_weight
+    return points, weights, bounds
+
+
+def _cuts(
+    chain: Chain, points: FloatArray, bounds: list[int], sites: list[RampSite], length_m: float
+) -> tuple[list[int], dict[int, RampSite]]:
+    """Point indices of road cuts, and the cut index where each junction road starts."""
+    cuts = {
+        bounds[k]
+        for k in range(1, len(chain.pieces))
+        if (chain.pieces[k].edge.way_id, chain.pieces[k].edge.forward)
+        != (chain.pieces[k - 1].edge.way_id, chain.pieces[k - 1].edge.forward)
+    }
+    cuts |= {bounds[site.boundary] for site in sites}
+    q = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(points[:, :2], axis=0).T))])
+    starts: dict[int, RampSite] = {}
+    ordered = sorted(cuts | {len(points) - 1})
+    for site in sites:
+        a = bounds[site.boundary]
+        nxt = next(c for c in ordered if c > a)
+        target = q[a] + min(length_m, (q[nxt] - q[a]) / 2)
+        end = int(np.searchsorted(q, target))
+        if a < end < nxt:
+            cuts.add(end)
+            starts[a] = site
+    return sorted(cuts), starts
+
+
+def _export_chain(
+    chain: Chain,
+    network: OsmNetwork,
+    driven_ways: set[int],
+    *,
+    profile: Profile,
+    params: ExportConfig,
+    ids: _Ids,
+) -> _ChainOut:
+    points, weights, bounds = _chain_points(chain, params.end_weight)
+    sites = find_ramps(chain, network, driven_ways)
+    cuts, junction_starts = _cuts(chain, points, bounds, sites, params.junction_length_m)
+    plan = fit_plan_view(
+        points,
+        weights=weights,
+        forced_index=cuts,
+        tolerance_m=params.fit_tolerance_m,
+        residual_window_m=params.fit_residual_window_m,
+        min_piece_m=params.min_piece_length_m,
+        max_piece_m=params.max_piece_length_m,
+    )
+    cut_s = dict(zip([0, *cuts, len(points) - 1], plan.forced_s_m.tolist(), strict=True))
+    piece_s = np.array([cut_s.get(b, float(plan.point_s_m[b])) for b in bounds])
+    piece_s[0], piece_s[-1] = 0.0, plan.length_m
+    knots = _profile_knots(np.concatenate([piece_s, plan.forced_s_m]), params.max_piece_length_m)
+    elevation = compact_cubics(fit_profile(plan.point_s_m, points[:, 2], knots_s_m=knots))
+    superelevation = _superelevation(chain, plan, elevation, knots)
+    layout = chain_layout(
+        chain, plan, piece_s, profile=profile, taper_length_m=params.taper_length_m
+    )
+    spans = _spans(cuts, junction_starts, cut_s, bounds)
+    roads = [
+        _road(
+            ids.next(),
+            chain,
+            span,
+            plan,
+            elevation=elevation,
+            superelevation=superelevation,
+            layout=layout,
+        )
+        for span in spans
+    ]
+    roads = _link_roads(roads, spans)
+    roads, junctions = _junctions(roads, spans, params, profile, ids)
+    return _ChainOut(tuple(roads), tuple(junctions), plan.residual_m)
+
+
+def _profile_knots(s_m: FloatArray, max_spacing_m: float) -> FloatArray:
+    knots = np.unique(np.round(s_m, 9))
+    out: list[float] = []
+    for a, b in itertools.pairwise(knots):
+        count = max(1, int(np.ceil((b - a) / max_spacing_m)))
+        out.extend(np.linspace(a, b, count + 1)[:-1].tolist())
+    out.append(float(knots[-1]))
+    return np.asarray(out)
+
+
+def _superelevation(
+    chain: Chain, plan: PlanFit, elevation: tuple[Cubic, ...], knots: FloatArray
+) -> tuple[Cubic, ...]:
+    """Roll angle per segment from the lane borders' heights across the road.
+
+    Each border point at (s, t) with height z gives t * tan(phi(s)) = z - elevation(s)
+    (geometry.road_xyz: positive phi lifts the left side); least squares for tan(phi),
+    stored as phi (roads are flat enough that tan(phi) = phi to 1e-5 rad).
+    """
+    pts = [
+        np.asarray(b, dtype=np.float64)
+        for piece in chain.pieces
+        if piece.result is not None
+        for b in piece.result.borders_m.values()
+        if len(b)
+    ]
+    if not pts:
+        return ()
+    border = np.vstack(pts)
+    s, t = project_to_plan(plan.geometries, plan.length_m, border)
+    dz = border[:, 2] - eval_cubics(elevation, s)
+    keep = np.abs(t) > 0.5
+    if keep.sum() < 4:
+        return ()
+    records = fit_profile(s[keep], dz[keep], knots_s_m=knots, scale=t[keep])
+    return compact_cubics([Cubic(r.s_m, float(np.arctan(r.a)), r.b, r.c, r.d) for r in records])
+
+
+def _spans(
+    cuts: list[int], starts: Mapping[int, RampSite], cut_s: Mapping[int, float], bounds: list[int]
+) -> list[_Span]:
+    edges = [0, *cuts, max(cut_s)]
+    spans = []
+    for a, b in itertools.pairwise(edges):
+        first_piece = int(np.searchsorted(bounds, a, side="right")) - 1
+        spans.append(_Span(cut_s[a], cut_s[b], first_piece, starts.get(a)))
+    return spans
+
+
+def _road(
+    road_id: str,
+    chain: Chain,
+    span: _Span,
+    plan: PlanFit,
+    *,
+    elevation: tuple[Cubic, ...],
+    superelevation: tuple[Cubic, ...],
+    layout: ChainLayout,
+) -> Road:
+    geoms = [g for g in plan.geometries if span.start_m - 1e-6 <= g.s_m < span.end_m - 1e-6]
+    plan_view = []
+    s = 0.0
+    for g in geoms:
+        plan_view.append(replace(g, s_m=s))
+        s += g.length_m
+    start, end = geoms[0].s_m, geoms[0].s_m + s
+    edge = chain.pieces[span.first_piece].edge
+    name = f"way {edge.way_id}" + ("" if edge.forward else " backward")
+    return Road(
+        road_id,
+        s,
+        tuple(plan_view),
+        lane_sections_for(layout, start, end),
+        name=name if span.site is None else f"{name} at {span.site.kind} node {span.site.node}",
+        elevation=clip_cubics(elevation, start, end),
+        superelevation=clip_cubics(superelevation, start, end),
+        lane_offset=(Cubic(0.0, layout.lane_offset_m),),
+        road_type="motorway",
+        speed_kmh=edge.maxspeed_kmh,
+    )
+
+
+def _link_roads(roads: list[Road], spans: list[_Span]) -> list[Road]:
+    """Road and lane links between consecutive roads of a chain (both directions)."""
+    out = list(roads)
+    for k in range(len(out) - 1):
+        a, b = out[k], out[k + 1]
+        out[k] = replace(a, successor=RoadLink("road", b.id, "start"))
+        out[k + 1] = replace(b, predecessor=RoadLink("road", a.id, "end"))
+    for k, road in enumerate(out):
+        pred = roads[k - 1].lane_sections[-1] if k > 0 else None
+        succ = roads[k + 1].lane_sections[0] if k + 1 < len(roads) else None
+        out[k] = replace(
+            road,
+            lane_sections=link_lane_ends(road.lane_sections, predecessor=pred, successor=succ),
+        )
+    del spans
+    return out
+
+
+def _junctions(
+    roads: list[Road], spans: list[_Span], params: ExportConfig, profile: Profile, ids: _Ids
+) -> tuple[list[Road], list[Junction]]:
+    """Turn the connecting road of every ramp site into a junction with its ramp."""
+    out = list(roads)
+    extra: list[Road] = []
+    junctions: list[Junction] = []
+    geometry = RampGeometry(
+        params.ramp_radius_m,
+        params.ramp_length_m,
+        params.ramp_tail_length_m,
+        profile.lanes.link_lane_width_m,
+        profile.markings.edge_width_m,
+    )
+    for k, span in enumerate(spans):
+        if span.site is None or k == 0 or k + 1 >= len(out):
+            continue
+        jid = ids.next()
+        a, m, b = out[k - 1], out[k], out[k + 1]
+        ramp_id, tail_id = ids.next(), ids.next()
+        ramp, tail, ramp_conn = ramp_roads(
+            span.site,
+            m,
+            main_road=a.id,
+            ramp_id=ramp_id,
+            tail_id=tail_id,
+            junction_id=jid,
+            geometry=geometry,
+        )
+        out[k - 1] = replace(a, successor=RoadLink("junction", jid))
+        out[k + 1] = replace(b, predecessor=RoadLink("junction", jid))
+        out[k] = replace(m, junction=jid)
+        out[k - 1] = replace(out[k - 1], lane_sections=_unlink(out[k - 1], "succ"))
+        out[k + 1] = replace(out[k + 1], lane_sections=_unlink(out[k + 1], "pred"))
+        connections = {0: main_connection(a, m), 1: ramp_conn}
+        junctions.append(
+            Junction(jid, numbered(connections), name=f"{span.site.kind} at node {span.site.node}")
+        )
+        extra.extend([ramp, tail])
+    return out + extra, junctions
+
+
+def _unlink(road: Road, side: str) -> tuple:  # type: ignore[type-arg]
+    """Lane links towards a junction live in its connections, not in the lanes."""
+    sections = list(road.lane_sections)
+    k = -1 if side == "succ" else 0
+    sec = sections[k]
+    lanes = tuple(
+        replace(ln, successor=None) if side == "succ" else replace(ln, predecessor=None)
+        for ln in sec.right
+    )
+    sections[k] = replace(sec, right=lanes)
+    return tuple(sections)

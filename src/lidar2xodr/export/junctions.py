@@ -1,0 +1,223 @@
+"""Exits and entries as OpenDRIVE junctions with a placeholder ramp (paper III-H).
+
+Known from OSM (a ``*_link`` way starting / ending at a node of the driven carriageway, or
+the edges' ``connects_exit`` / ``connects_entry``), each one becomes a *default* junction
+(OpenDRIVE 1.7; 1.6 readers read the same elements):
+
+- the main carriageway is cut at the node: incoming road A ends there, a short connecting
+  road M (``junction_length_m`` of the fitted reference line, same lanes) leads to the
+  outgoing road B;
+- the ramp starts at the node on the left border of the rightmost driving lane (the
+  reference line, the road width measured by the lanes, and the ramp size from the config):
+  a connecting road K with *spiral* geometry (curvature 0 -> -1/R for an exit, +1/R -> 0 for
+  an entry, R = ``ramp_radius_m``, length ``ramp_length_m``) whose one lane takes over the
+  rightmost lane's width and changes to the link lane width, and a placeholder ramp road P
+  (arc of radius R, ``ramp_tail_length_m``) outside the junction, linked to it;
+- lane types: ``offRamp`` (exit) / ``onRamp`` (entry), which exist since OpenDRIVE 1.4, so a
+  1.6 consumer reads the file unchanged; lane links in the junction connections.
+Links to driven link ways are not made (those ways are exported as roads of their own).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from lidar2xodr.export.stitch import Chain
+from lidar2xodr.geometry import eval_cubics, lane_borders_t, sample_geometry
+from lidar2xodr.io.opendrive import (
+    Arc,
+    Connection,
+    Cubic,
+    Lane,
+    LaneLink,
+    LaneSection,
+    Road,
+    RoadLink,
+    RoadMark,
+    Spiral,
+)
+from lidar2xodr.model import OsmNetwork
+
+RampKind = Literal["exit", "entry"]
+
+
+@dataclass(frozen=True, slots=True)
+class RampSite:
+    """An exit or entry at the node between chain pieces ``boundary - 1`` and ``boundary``."""
+
+    boundary: int
+    kind: RampKind
+    node: int
+    lanes: int
+
+
+@dataclass(frozen=True, slots=True)
+class RampGeometry:
+    radius_m: float
+    length_m: float
+    tail_length_m: float
+    lane_width_m: float
+    edge_width_m: float
+
+
+def find_ramps(chain: Chain, network: OsmNetwork, driven_ways: set[int]) -> list[RampSite]:
+    """Exits and entries at interior nodes of a chain (OSM link ways, edge flags)."""
+    starts: dict[int, list[int]] = {}
+    ends: dict[int, list[int]] = {}
+    for way in network.ways.values():
+        if not way.tags.get("highway", "").endswith("_link") or way.id in driven_ways:
+            continue
+        if len(way.node_ids) >= 2:
+            starts.setdefault(way.node_ids[0], []).append(way.id)
+            ends.setdefault(way.node_ids[-1], []).append(way.id)
+    sites: list[RampSite] = []
+    for k in range(1, len(chain.pieces)):
+        prev, cur = chain.pieces[k - 1].edge, chain.pieces[k].edge
+        node = prev.to_node
+        if node in starts or prev.connects_exit:
+            sites.append(RampSite(k, "exit", node, _lanes(network, starts.get(node))))
+        elif node in ends or cur.connects_entry:
+            sites.append(RampSite(k, "entry", node, _lanes(network, ends.get(node))))
+    return sites
+
+
+def _lanes(network: OsmNetwork, ways: list[int] | None) -> int:
+    if not ways:
+        return 1
+    text = network.ways[ways[0]].tags.get("lanes", "1")
+    return int(text) if text.isdigit() and int(text) > 0 else 1
+
+
+def _rightmost(section: LaneSection) -> Lane:
+    driving = [ln for ln in section.right if ln.type == "driving"]
+    return min(driving, key=lambda ln: ln.id)
+
+
+def ramp_roads(
+    site: RampSite,
+    main: Road,
+    *,
+    main_road: str,
+    ramp_id: str,
+    tail_id: str,
+    junction_id: str,
+    geometry: RampGeometry,
+) -> tuple[Road, Road, Connection]:
+    """Connecting road K and placeholder road P of one ramp, and K's junction connection.
+
+    ``main``: the connecting road M of the main carriageway (its start is the exit node, its
+    end the entry node). ``main_road``: id of the incoming road A (exit) for the links.
+    """
+    at_start = site.kind == "exit"
+    s = 0.0 if at_start else main.length_m
+    section = main.lane_sections[0] if at_start else main.lane_sections[-1]
+    lane = _rightmost(section)
+    borders = lane_borders_t(main, np.array([s - 1e-9 if not at_start else s]))
+    inner_id = lane.id + 1
+    t_inner = float(borders[inner_id][0])
+    w_main = float(borders[inner_id][0] - borders[lane.id][0])
+    x, y, hdg = (float(v[0]) for v in _pose(main, s))
+    nx, ny = -np.sin(hdg), np.cos(hdg)
+    x, y = x + nx * t_inner, y + ny * t_inner
+    z = float(eval_cubics(main.elevation, np.array([s]))[0])
+    curv = 1.0 / geometry.radius_m
+    if at_start:
+        spiral = Spiral(0.0, x, y, hdg, geometry.length_m, 0.0, -curv)
+        ex, ey, eh = (float(v) for v in sample_geometry(spiral, np.array(geometry.length_m)))
+        tail_geom = Arc(0.0, ex, ey, eh, geometry.tail_length_m, -curv)
+        lane_type = "offRamp"
+    else:
+        rx, ry, rh = _reverse_end(Spiral(0.0, x, y, hdg + np.pi, geometry.length_m, 0.0, -curv))
+        spiral = Spiral(0.0, rx, ry, rh, geometry.length_m, curv, 0.0)
+        tx, ty, th = _reverse_end(Arc(0.0, rx, ry, rh + np.pi, geometry.tail_length_m, -curv))
+        tail_geom = Arc(0.0, tx, ty, th, geometry.tail_length_m, curv)
+        lane_type = "onRamp"
+    w0, w1 = (w_main, geometry.lane_width_m) if at_start else (geometry.lane_width_m, w_main)
+    edge = RoadMark(0.0, "solid", geometry.edge_width_m)
+    k_lane = Lane(
+        -1,
+        lane_type,
+        (_blend(w0, w1, geometry.length_m),),
+        (edge,),
+        lane.id if at_start else -1,
+        -1 if at_start else lane.id,
+    )
+    k_section = LaneSection(
+        0.0, Lane(0, "none", road_marks=(RoadMark(0.0, "none", 0.0),)), (k_lane,)
+    )
+    p_lane = Lane(-1, lane_type, (Cubic(0.0, geometry.lane_width_m),), (edge,))
+    p_section = LaneSection(0.0, Lane(0, "none", road_marks=(edge,)), (p_lane,))
+    elevation = (Cubic(0.0, z),)
+    main_successor = main.successor
+    outgoing = main_successor.element_id if main_successor is not None else main_road
+    ramp = Road(
+        ramp_id,
+        spiral.length_m,
+        (spiral,),
+        (k_section,),
+        name=f"{site.kind} ramp at node {site.node}",
+        junction=junction_id,
+        elevation=elevation,
+        predecessor=RoadLink("road", main_road, "end")
+        if at_start
+        else RoadLink("road", tail_id, "end"),
+        successor=RoadLink("road", tail_id, "start")
+        if at_start
+        else RoadLink("road", outgoing, "start"),
+        road_type=main.road_type,
+    )
+    tail = Road(
+        tail_id,
+        tail_geom.length_m,
+        (tail_geom,),
+        (p_section,),
+        name=f"{site.kind} ramp placeholder at node {site.node}",
+        elevation=elevation,
+        predecessor=RoadLink("junction", junction_id) if at_start else None,
+        successor=None if at_start else RoadLink("junction", junction_id),
+        road_type=main.road_type,
+    )
+    incoming = main_road if at_start else tail_id
+    from_lane = lane.id if at_start else -1
+    connection = Connection("", incoming, ramp_id, "start", (LaneLink(from_lane, -1),))
+    return ramp, tail, connection
+
+
+def main_connection(incoming: Road, connecting: Road) -> Connection:
+    """Connection of the main carriageway: lanes of the same id and type."""
+    last = {ln.id: ln.type for ln in incoming.lane_sections[-1].right}
+    first = connecting.lane_sections[0].right
+    links = tuple(LaneLink(ln.id, ln.id) for ln in first if last.get(ln.id) == ln.type)
+    return Connection("", incoming.id, connecting.id, "start", links)
+
+
+def _pose(road: Road, s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    from lidar2xodr.geometry import sample_plan_view
+
+    return sample_plan_view(road.plan_view, np.array([s]))
+
+
+def _reverse_end(geom: Spiral | Arc) -> tuple[float, float, float]:
+    """End pose of a geometry driven backwards, turned forward again."""
+    x, y, h = sample_geometry(geom, np.array(geom.length_m))
+    return float(x), float(y), float(h) + np.pi
+
+
+def _blend(w0: float, w1: float, length: float) -> Cubic:
+    """Width w0 -> w1 over ``length`` with zero slope at both ends."""
+    dw = w1 - w0
+    return Cubic(0.0, w0, 0.0, 3 * dw / length**2, -2 * dw / length**3)
+
+
+def numbered(connections: Mapping[int, Connection]) -> tuple[Connection, ...]:
+    """Connections with ids "0", "1", ... in key order."""
+    return tuple(
+        Connection(
+            str(i), c.incoming_road, c.connecting_road, c.contact_point, c.lane_links, c.linked_road
+        )
+        for i, (_, c) in enumerate(sorted(connections.items()))
+    )

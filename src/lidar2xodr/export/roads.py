@@ -1,0 +1,383 @@
+"""Lanes, lane sections and roads of a fitted chain (paper III-H).
+
+The reference line is the middle of the leftmost lane (paper III-G), so the centre lane 0
+sits at t = +c, c = half the leftmost lane's width: this constant ``laneOffset`` (one value
+per chain, so linked roads agree) is the one unavoidable offset. Driving lanes are on the
+right, ids -1..-n from the left, then the shoulder (type "shoulder") where OSM tags one.
+
+- widths: from the measured lane borders (projected onto the fitted reference line), else
+  the segment's ``lane_widths_m``, else the profile; a C1 cubic per segment;
+- road marks: the classified stripes (solid / broken, measured width), else the rules
+  (edges solid ``edge_width_m``, separators broken ``separator_width_m``). Lane -k carries
+  the mark of its outer (right) border k; the centre lane carries border 0, the left edge;
+- lane count change: the rightmost lane fades out over ``taper_length_m`` before the
+  segment where the count drops, or fades in after the one where it grows (cubic width
+  0 <-> w with zero slope at both ends); the fading lane has no link on its zero-width side.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from lidar2xodr.config import Profile
+from lidar2xodr.export.fit import PlanFit, clip_cubics, compact_cubics, fit_profile, project_to_plan
+from lidar2xodr.export.stitch import Chain, Piece
+from lidar2xodr.io.opendrive import Cubic, Lane, LaneSection, RoadMark
+from lidar2xodr.model import FloatArray
+
+_SAMPLE_STEP_M = 2.0
+
+
+@dataclass(frozen=True, slots=True)
+class LaneSpec:
+    """A right lane of a chain section; ``widths`` in chain s (or section s when fading)."""
+
+    id: int
+    type: str
+    widths: tuple[Cubic, ...]
+    mark: RoadMark
+    fade: str = ""  # "", "in" or "out"
+
+
+@dataclass(frozen=True, slots=True)
+class ChainSection:
+    """Lanes between chain s ``start_m`` and ``end_m``; ``centre_mark`` the left edge."""
+
+    start_m: float
+    end_m: float
+    lanes: tuple[LaneSpec, ...]
+    centre_mark: RoadMark
+
+
+@dataclass(frozen=True, slots=True)
+class ChainLayout:
+    lane_offset_m: float
+    sections: tuple[ChainSection, ...]
+
+
+# --------------------------------------------------------------------------- layout
+def chain_layout(
+    chain: Chain,
+    plan: PlanFit,
+    piece_s_m: FloatArray,
+    *,
+    profile: Profile,
+    taper_length_m: float,
+) -> ChainLayout:
+    """Lane sections of a chain over chain s. ``piece_s_m``: (P+1,) piece boundaries."""
+    borders = _border_offsets(chain, plan, piece_s_m)
+    offset = _lane_offset(borders, profile)
+    counts = [_lane_count(p) for p in chain.pieces]
+    widths = {
+        i: _lane_widths(chain, borders, piece_s_m, i, offset_m=offset, profile=profile)
+        for i in range(1, max(counts) + 1)
+    }
+    groups = _groups(chain, counts)
+    sections: list[ChainSection] = []
+    for g, (first, last) in enumerate(groups):
+        start, end = float(piece_s_m[first]), float(piece_s_m[last + 1])
+        n = counts[first]
+        prev_n = counts[groups[g - 1][0]] if g > 0 else n
+        next_n = counts[groups[g + 1][0]] if g + 1 < len(groups) else n
+        taper = min(taper_length_m, (end - start) / 3)
+        body_start = start + taper if prev_n < n else start
+        body_end = end - taper if next_n < n else end
+        piece = chain.pieces[first]
+        if prev_n < n:
+            sections.append(
+                _fading(piece, start, body_start, n, widths=widths, profile=profile, fade="in")
+            )
+        sections.append(_section(piece, body_start, body_end, n, widths=widths, profile=profile))
+        if next_n < n:
+            sections.append(
+                _fading(piece, body_end, end, n, widths=widths, profile=profile, fade="out")
+            )
+    return ChainLayout(offset, tuple(sections))
+
+
+def _lane_count(piece: Piece) -> int:
+    if piece.edge.lanes:
+        return piece.edge.lanes
+    if piece.result is not None and len(piece.result.lane_widths_m):
+        return len(piece.result.lane_widths_m)
+    return 2
+
+
+def _groups(chain: Chain, counts: Sequence[int]) -> list[tuple[int, int]]:
+    """Runs of pieces with the same lane count and shoulder flag (first, last index)."""
+    out: list[tuple[int, int]] = []
+    for k, piece in enumerate(chain.pieces):
+        key = (counts[k], piece.edge.shoulder_right)
+        if out:
+            ref = chain.pieces[out[-1][0]]
+            if (counts[out[-1][0]], ref.edge.shoulder_right) == key:
+                out[-1] = (out[-1][0], k)
+                continue
+        out.append((k, k))
+    return out
+
+
+def _border_offsets(
+    chain: Chain, plan: PlanFit, piece_s_m: FloatArray
+) -> dict[int, list[tuple[FloatArray, FloatArray]]]:
+    """Border index -> list of (s, t) arrays of measured border points, per piece order."""
+    out: dict[int, list[tuple[FloatArray, FloatArray]]] = {}
+    for k, piece in enumerate(chain.pieces):
+        if piece.result is None:
+            continue
+        for index, pts in sorted(piece.result.borders_m.items()):
+            if len(pts) < 2:
+                continue
+            s, t = project_to_plan(plan.geometries, plan.length_m, pts)
+            inside = (s > piece_s_m[k] - 1.0) & (s < piece_s_m[k + 1] + 1.0)
+            out.setdefault(index, []).append((s[inside], t[inside]))
+    return out
+
+
+def _lane_offset(
+    borders: Mapping[int, list[tuple[FloatArray, FloatArray]]], profile: Profile
+) -> float:
+    """laneOffset c = the left edge's lateral position (median), else half a lane width."""
+    left = [t for _, t in borders.get(0, [])]
+    if left and sum(len(t) for t in left) > 0:
+        return round(float(np.median(np.concatenate(left))), 3)
+    return round(profile.lanes.lane_width_m / 2, 3)
+
+
+def _lane_widths(
+    chain: Chain,
+    borders: Mapping[int, list[tuple[FloatArray, FloatArray]]],
+    piece_s_m: FloatArray,
+    lane: int,
+    *,
+    offset_m: float,
+    profile: Profile,
+) -> tuple[Cubic, ...]:
+    """C1 cubic records (chain s) of the width of lane ``lane`` (1 = leftmost)."""
+    s_all: list[FloatArray] = []
+    w_all: list[FloatArray] = []
+    measured = _measured_width(borders, lane, offset_m)
+    for k, piece in enumerate(chain.pieces):
+        a, b = piece_s_m[k], piece_s_m[k + 1]
+        if measured is not None:
+            mask = (measured[0] >= a) & (measured[0] <= b)
+            if mask.sum() >= 4:
+                s_all.append(measured[0][mask])
+                w_all.append(measured[1][mask])
+                continue
+        width = profile.lanes.lane_width_m
+        if piece.result is not None and len(piece.result.lane_widths_m) >= lane:
+            value = float(piece.result.lane_widths_m[lane - 1])
+            width = value if np.isfinite(value) else width
+        grid = np.linspace(a, b, max(int((b - a) / _SAMPLE_STEP_M), 2) + 1)
+        s_all.append(grid)
+        w_all.append(np.full_like(grid, width))
+    s = np.concatenate(s_all)
+    w = np.concatenate(w_all)
+    return compact_cubics(fit_profile(s, w, knots_s_m=piece_s_m))
+
+
+def _measured_width(
+    borders: Mapping[int, list[tuple[FloatArray, FloatArray]]], lane: int, offset_m: float
+) -> tuple[FloatArray, FloatArray] | None:
+    """(s, width) samples at the right border of ``lane`` where its left border is known."""
+    right = borders.get(lane)
+    if not right:
+        return None
+    s_r = np.concatenate([s for s, _ in right])
+    t_r = np.concatenate([t for _, t in right])
+    if lane == 1:
+        return s_r, offset_m - t_r
+    left = borders.get(lane - 1)
+    if not left:
+        return None
+    s_l = np.concatenate([s for s, _ in left])
+    t_l = np.concatenate([t for _, t in left])
+    order = np.argsort(s_l)
+    t_left = np.interp(s_r, s_l[order], t_l[order])
+    inside = (s_r >= s_l.min()) & (s_r <= s_l.max())
+    return s_r[inside], (t_left - t_r)[inside]
+
+
+def _mark(piece: Piece, border: int, n: int, profile: Profile) -> RoadMark:
+    """Road mark of border ``border``: the classified stripe, else the rules."""
+    rules = profile.markings
+    edge = border in (0, n)
+    kind = "solid" if edge else "broken"
+    width = rules.edge_width_m if edge else rules.separator_width_m
+    if piece.result is not None:
+        for stripe in piece.result.stripes:
+            if stripe.border_index == border and stripe.kind != "unknown":
+                kind = "solid" if stripe.kind == "solid" else "broken"
+                if stripe.width_m > 0:
+                    width = round(float(stripe.width_m), 2)
+                break
+    return RoadMark(0.0, kind, width)
+
+
+def _shoulder(piece: Piece, n: int, profile: Profile) -> LaneSpec | None:
+    if not piece.edge.shoulder_right:
+        return None
+    width = (Cubic(0.0, profile.lanes.shoulder_width_m),)
+    return LaneSpec(-(n + 1), "shoulder", width, RoadMark(0.0, "none", 0.0))
+
+
+def _section(
+    piece: Piece,
+    start: float,
+    end: float,
+    n: int,
+    *,
+    widths: Mapping[int, tuple[Cubic, ...]],
+    profile: Profile,
+) -> ChainSection:
+    lanes = [
+        LaneSpec(-i, "driving", widths[i], _mark(piece, i, n, profile)) for i in range(1, n + 1)
+    ]
+    shoulder = _shoulder(piece, n, profile)
+    if shoulder is not None:
+        lanes.append(shoulder)
+    return ChainSection(start, end, tuple(lanes), _mark(piece, 0, n, profile))
+
+
+def _fading(
+    piece: Piece,
+    start: float,
+    end: float,
+    n: int,
+    *,
+    widths: Mapping[int, tuple[Cubic, ...]],
+    profile: Profile,
+    fade: str,
+) -> ChainSection:
+    """Section where lane -n fades in (0 -> w) or out (w -> 0) with a smooth cubic."""
+    base = _section(piece, start, end, n, widths=widths, profile=profile)
+    length = end - start
+    from lidar2xodr.geometry import eval_cubics
+
+    w = float(eval_cubics(widths[n], np.array([end if fade == "in" else start]))[0])
+    if fade == "in":
+        cubic = Cubic(0.0, 0.0, 0.0, 3 * w / length**2, -2 * w / length**3)
+    else:
+        cubic = Cubic(0.0, w, 0.0, -3 * w / length**2, 2 * w / length**3)
+    lanes = tuple(
+        LaneSpec(
+            ln.id, ln.type, (cubic,), RoadMark(0.0, "solid", profile.markings.edge_width_m), fade
+        )
+        if ln.id == -n
+        else ln
+        for ln in base.lanes
+    )
+    inner = tuple(
+        LaneSpec(
+            ln.id,
+            ln.type,
+            ln.widths,
+            RoadMark(0.0, "broken", profile.markings.separator_width_m),
+            ln.fade,
+        )
+        if ln.id == -(n - 1) and n > 1
+        else ln
+        for ln in lanes
+    )
+    return ChainSection(start, end, inner, base.centre_mark)
+
+
+# --------------------------------------------------------------------------- road pieces
+def lane_sections_for(layout: ChainLayout, start_m: float, end_m: float) -> tuple[LaneSection, ...]:
+    """The chain sections over [start, end) as OpenDRIVE lane sections with s from start.
+
+    Lane links inside the range are set (same id, except a fading lane on its zero side);
+    links at the range ends are left to :func:`link_lane_ends`.
+    """
+    parts = [
+        sec for sec in layout.sections if sec.end_m > start_m + 1e-6 and sec.start_m < end_m - 1e-6
+    ]
+    out: list[LaneSection] = []
+    for k, sec in enumerate(parts):
+        a = max(sec.start_m, start_m)
+        prev = parts[k - 1] if k > 0 else None
+        nxt = parts[k + 1] if k + 1 < len(parts) else None
+        lanes = tuple(
+            _lane(ln, sec, a, min(sec.end_m, end_m), prev=prev, nxt=nxt) for ln in sec.lanes
+        )
+        out.append(LaneSection(a - start_m, Lane(0, "none", road_marks=(sec.centre_mark,)), lanes))
+    return tuple(out)
+
+
+def _lane(
+    ln: LaneSpec,
+    sec: ChainSection,
+    a: float,
+    b: float,
+    *,
+    prev: ChainSection | None,
+    nxt: ChainSection | None,
+) -> Lane:
+    if ln.fade:
+        shift = a - sec.start_m  # fading widths are in section s
+        widths = clip_cubics(ln.widths, shift, shift + (b - a))
+    elif len(ln.widths) == 1 and ln.type == "shoulder":
+        widths = ln.widths
+    else:
+        widths = clip_cubics(ln.widths, a, b)
+    pred = _link_id(ln, prev, "pred")
+    succ = _link_id(ln, nxt, "succ")
+    return Lane(ln.id, ln.type, widths, (ln.mark,), pred, succ)
+
+
+def _link_id(ln: LaneSpec, other: ChainSection | None, side: str) -> int | None:
+    if other is None:
+        return None
+    if (ln.fade == "in" and side == "pred") or (ln.fade == "out" and side == "succ"):
+        same = next((o for o in other.lanes if o.id == ln.id and o.fade == ln.fade), None)
+        return same.id if same is not None else None
+    for o in other.lanes:
+        if o.type == ln.type and (o.id == ln.id or o.type == "shoulder"):
+            if o.fade == "in" and side == "succ" and o.id != ln.id:
+                continue
+            return o.id
+    return None
+
+
+def end_lane_ids(section: LaneSection) -> dict[int, str]:
+    """Lane id -> type of a section (for links across roads and junctions)."""
+    return {ln.id: ln.type for ln in section.right}
+
+
+def link_lane_ends(
+    sections: tuple[LaneSection, ...],
+    *,
+    predecessor: LaneSection | None,
+    successor: LaneSection | None,
+) -> tuple[LaneSection, ...]:
+    """Set lane predecessor (first section) / successor (last section) ids to the lanes of the
+    same id and type in the linked road's contact section (None: leave unlinked)."""
+    out = list(sections)
+    if predecessor is not None:
+        out[0] = _with_links(out[0], end_lane_ids(predecessor), "pred")
+    if successor is not None:
+        out[-1] = _with_links(out[-1], end_lane_ids(successor), "succ")
+    return tuple(out)
+
+
+def _with_links(section: LaneSection, other: Mapping[int, str], side: str) -> LaneSection:
+    lanes = []
+    for ln in section.right:
+        target = ln.id if other.get(ln.id) == ln.type else None
+        if ln.widths and _zero_at(ln, side, section):
+            target = None
+        if side == "pred":
+            lanes.append(Lane(ln.id, ln.type, ln.widths, ln.road_marks, target, ln.successor))
+        else:
+            lanes.append(Lane(ln.id, ln.type, ln.widths, ln.road_marks, ln.predecessor, target))
+    return LaneSection(section.s_m, section.center, tuple(lanes), section.left)
+
+
+def _zero_at(ln: Lane, side: str, section: LaneSection) -> bool:
+    del section
+    first = ln.widths[0]
+    return side == "pred" and abs(first.a) < 1e-6

@@ -1,0 +1,327 @@
+"""Order segments, list failures, make the reference line continuous (paper III-H).
+
+Segments are collected per directed OSM way (way id, driving direction), sorted along the way
+(edge index in driving direction) and joined into *chains*: ways that follow each other through
+a shared node (the last node of one is the first of the next). Chains are ordered by the time
+of their first pass. A chain breaks where an edge of the way was not driven at all.
+
+Continuity (paper III-H): the first reference point of the successor is appended as the end
+point of the current segment (current points that lie beyond it are dropped), so the
+reference line has no gaps at segment splits that fall between dashes. The lateral offset of
+the successor's first point from the current line is measured; above ``flag_lateral_offset_m``
+both segments are flagged for review.
+
+Failed segments (no result, or status failed) are listed for manual work. Inside a chain they
+are *bridged* so that every driven metre is in the map: a cubic Hermite curve from the end
+pose of the previous measured segment to the start pose of the next. Where a neighbour is
+missing (failure at a chain end), its pose comes from the OSM edge shifted from the carriageway
+centre to the middle of the leftmost lane (lanes x lane width from the profile). Bridged
+pieces are marked ``derived`` and flagged "bridged" (lower quality: no measured marking);
+their lanes use the profile widths. A chain without any measured segment is left out.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections import defaultdict
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from lidar2xodr.geo import LocalFrame
+from lidar2xodr.model import (
+    FloatArray,
+    OsmEdge,
+    OsmNetwork,
+    Segment,
+    SegmentResult,
+    SegmentStatus,
+)
+
+log = logging.getLogger(__name__)
+
+_BRIDGE_STEP_M = 0.5
+_HEADING_SPAN = 5  # points used for the end heading of a reference line
+_MIN_POINTS = 2
+
+
+@dataclass(frozen=True, slots=True)
+class Piece:
+    """One segment's share of a chain's reference line, in driving order.
+
+    ``points_m``: (N, 3) map frame, continuous with the next piece (its first point appended).
+    ``derived``: bridged from neighbours / OSM, not measured. ``result`` None when derived.
+    """
+
+    segment: Segment
+    points_m: FloatArray
+    derived: bool
+    result: SegmentResult | None
+
+    @property
+    def edge(self) -> OsmEdge:
+        return self.segment.edge
+
+
+@dataclass(frozen=True, slots=True)
+class Chain:
+    """Consecutive pieces over one or more directed ways joined through shared nodes."""
+
+    pieces: tuple[Piece, ...]
+
+    @property
+    def first_time_ns(self) -> int:
+        return min(p.start_ns for piece in self.pieces for p in piece.segment.passes)
+
+
+@dataclass(frozen=True, slots=True)
+class Stitched:
+    """Output of :func:`stitch_segments`. ``flagged``: segment id -> reasons."""
+
+    chains: tuple[Chain, ...]
+    flagged: Mapping[str, tuple[str, ...]]
+    failed: tuple[str, ...]
+    driven_length_m: float
+    converted_length_m: float
+
+
+def stitch_segments(
+    results: Sequence[SegmentResult],
+    segments: Sequence[Segment],
+    network: OsmNetwork,
+    *,
+    frame: LocalFrame,
+    lane_width_m: float,
+    flag_lateral_offset_m: float,
+    failed: Sequence[str] = (),
+) -> Stitched:
+    """Sort, chain, bridge and join the segments' reference lines (paper III-H)."""
+    del network  # order comes from the edges' own way/index/node ids
+    by_id = {r.segment_id: r for r in results if _usable(r)}
+    failed_ids = sorted({s.id for s in segments if s.id not in by_id} | set(failed))
+    for sid in failed_ids:
+        by_id.pop(sid, None)
+    flags: dict[str, list[str]] = defaultdict(list)
+    chains: list[Chain] = []
+    for run in _runs(segments):
+        if not any(seg.id in by_id for seg in run):
+            log.warning("chain of %d segments without any result left out", len(run))
+            continue
+        chains.append(
+            _stitch_run(
+                run,
+                by_id,
+                frame,
+                lane_width_m=lane_width_m,
+                flag_m=flag_lateral_offset_m,
+                flags=flags,
+            )
+        )
+    chains.sort(key=lambda c: (c.first_time_ns, c.pieces[0].segment.id))
+    driven = sum(s.length_m for s in segments)
+    converted = sum(s.length_m for s in segments if s.id in by_id)
+    return Stitched(
+        tuple(chains),
+        {k: tuple(v) for k, v in sorted(flags.items())},
+        tuple(failed_ids),
+        float(driven),
+        float(converted),
+    )
+
+
+def _usable(result: SegmentResult) -> bool:
+    return result.status != SegmentStatus.FAILED and len(result.reference_m) >= _MIN_POINTS
+
+
+# --------------------------------------------------------------------------- ordering
+def _way_order(segments: Sequence[Segment]) -> dict[tuple[int, bool], list[Segment]]:
+    """Segments per directed way, along the way in driving direction."""
+    groups: dict[tuple[int, bool], list[Segment]] = defaultdict(list)
+    for seg in segments:
+        groups[(seg.edge.way_id, seg.edge.forward)].append(seg)
+    for (_, forward), group in groups.items():
+        group.sort(key=lambda s: (s.edge.index if forward else -s.edge.index, s.id))
+    return groups
+
+
+def _runs(segments: Sequence[Segment]) -> list[list[Segment]]:
+    """Maximal runs of segments whose edges follow each other through shared nodes."""
+    parts: list[list[Segment]] = []
+    for group in _way_order(segments).values():
+        part = [group[0]]
+        for seg in group[1:]:
+            if seg.edge.from_node == part[-1].edge.to_node:
+                part.append(seg)
+            else:
+                parts.append(part)
+                part = [seg]
+        parts.append(part)
+    starts: dict[int, list[int]] = defaultdict(list)
+    for k, part in enumerate(parts):
+        starts[part[0].edge.from_node].append(k)
+    has_pred = set()
+    nxt: dict[int, int] = {}
+    for k, part in enumerate(parts):
+        cands = [j for j in starts.get(part[-1].edge.to_node, []) if j != k]
+        cands = [j for j in cands if not parts[j][0].edge.is_link or part[-1].edge.is_link]
+        if len(cands) == 1 and cands[0] not in has_pred:
+            nxt[k] = cands[0]
+            has_pred.add(cands[0])
+    runs: list[list[Segment]] = []
+    seen: set[int] = set()
+    for k in range(len(parts)):
+        if k in has_pred or k in seen:
+            continue
+        run: list[Segment] = []
+        j: int | None = k
+        while j is not None and j not in seen:
+            seen.add(j)
+            run.extend(parts[j])
+            j = nxt.get(j)
+        runs.append(run)
+    for k in range(len(parts)):  # cycles without a start
+        if k not in seen:
+            run = []
+            j = k
+            while j is not None and j not in seen:
+                seen.add(j)
+                run.extend(parts[j])
+                j = nxt.get(j)
+            runs.append(run)
+    return runs
+
+
+# --------------------------------------------------------------------------- stitching
+def _stitch_run(
+    run: Sequence[Segment],
+    by_id: Mapping[str, SegmentResult],
+    frame: LocalFrame,
+    *,
+    lane_width_m: float,
+    flag_m: float,
+    flags: dict[str, list[str]],
+) -> Chain:
+    lines: list[FloatArray | None] = [
+        np.asarray(by_id[s.id].reference_m, dtype=np.float64) if s.id in by_id else None
+        for s in run
+    ]
+    lines = _fill_bridges(run, lines, frame, lane_width_m, flags)
+    pieces: list[Piece] = []
+    for k, seg in enumerate(run):
+        line = lines[k]
+        assert line is not None
+        if k + 1 < len(run):
+            nxt = lines[k + 1]
+            assert nxt is not None
+            line = _append_successor(line, nxt[0])
+            offset = _lateral_offset(lines[k], nxt[0])  # type: ignore[arg-type]
+            if abs(offset) > flag_m:
+                reason = f"lateral offset {offset:+.2f} m to the next segment {run[k + 1].id}"
+                flags[seg.id].append(reason)
+                flags[run[k + 1].id].append(
+                    f"lateral offset {offset:+.2f} m to the previous segment {seg.id}"
+                )
+        derived = seg.id not in by_id
+        pieces.append(Piece(seg, line, derived, by_id.get(seg.id)))
+    return Chain(tuple(pieces))
+
+
+def _end_heading(line: FloatArray, at_end: bool) -> FloatArray:
+    """Unit direction (2,) at the start or end of a line, over a few points."""
+    span = min(_HEADING_SPAN, len(line) - 1)
+    d = line[-1, :2] - line[-1 - span, :2] if at_end else line[span, :2] - line[0, :2]
+    return np.asarray(d / max(float(np.hypot(*d)), 1e-12))
+
+
+def _lateral_offset(line: FloatArray, point: FloatArray) -> float:
+    """Signed distance (left positive) of ``point`` from the end tangent of ``line``."""
+    unit = _end_heading(line, at_end=True)
+    diff = point[:2] - line[-1, :2]
+    return float(unit[0] * diff[1] - unit[1] * diff[0])
+
+
+def _append_successor(line: FloatArray, first_next: FloatArray) -> FloatArray:
+    """Drop points beyond the successor's start, then append it (paper III-H)."""
+    unit = _end_heading(line, at_end=True)
+    ahead = (line[:, :2] - first_next[:2]) @ unit >= -1e-6
+    keep = line[~ahead] if (~ahead).sum() >= _MIN_POINTS else line[:_MIN_POINTS]
+    return np.vstack([keep, first_next[None, :]])
+
+
+# --------------------------------------------------------------------------- bridges
+def _fill_bridges(
+    run: Sequence[Segment],
+    lines: list[FloatArray | None],
+    frame: LocalFrame,
+    lane_width_m: float,
+    flags: dict[str, list[str]],
+) -> list[FloatArray | None]:
+    """Replace every missing line by a bridge between its neighbours (module docstring)."""
+    out = list(lines)
+    k = 0
+    while k < len(run):
+        if out[k] is not None:
+            k += 1
+            continue
+        j = k
+        while j < len(run) and out[j] is None:
+            j += 1
+        start = (
+            _end_pose(out[k - 1], True) if k > 0 else _osm_pose(run[k], frame, lane_width_m, True)
+        )
+        end = (
+            _end_pose(out[j], False)
+            if j < len(run)
+            else _osm_pose(run[j - 1], frame, lane_width_m, False)
+        )
+        lengths = np.array([s.length_m for s in run[k:j]])
+        curve = _hermite_bridge(start, end, float(lengths.sum()))
+        cuts = np.concatenate([[0.0], np.cumsum(lengths)]) / lengths.sum() * (len(curve) - 1)
+        for i in range(k, j):
+            a, b = round(float(cuts[i - k])), round(float(cuts[i - k + 1]))
+            out[i] = curve[a : max(b, a + 1) + 1] if i + 1 < j else curve[a:]
+            flags[run[i].id].append("bridged: failed segment, line derived from neighbours/OSM")
+        k = j
+    return out
+
+
+def _end_pose(line: FloatArray | None, at_end: bool) -> tuple[FloatArray, FloatArray]:
+    assert line is not None
+    point = line[-1] if at_end else line[0]
+    return np.asarray(point, dtype=np.float64), _end_heading(line, at_end)
+
+
+def _osm_pose(
+    seg: Segment, frame: LocalFrame, lane_width_m: float, at_start: bool
+) -> tuple[FloatArray, FloatArray]:
+    """Pose on the OSM edge shifted left to the middle of the leftmost lane."""
+    e = seg.edge
+    x, y = frame.to_xy([e.from_lat_deg, e.to_lat_deg], [e.from_lon_deg, e.to_lon_deg])
+    d = np.array([x[1] - x[0], y[1] - y[0]])
+    unit = d / max(float(np.hypot(*d)), 1e-12)
+    left = np.array([-unit[1], unit[0]])
+    lanes = e.lanes or 2
+    shift = (lanes - 1) * lane_width_m / 2
+    base = np.array([x[0], y[0]]) if at_start else np.array([x[1], y[1]])
+    z = float(seg.origin.translation_m[2])
+    return np.array([*(base + left * shift), z]), unit
+
+
+def _hermite_bridge(
+    start: tuple[FloatArray, FloatArray], end: tuple[FloatArray, FloatArray], length_m: float
+) -> FloatArray:
+    """Points (M, 3) of a cubic Hermite from start pose to end pose, z linear."""
+    (p0, t0), (p1, t1) = start, end
+    chord = float(np.hypot(*(p1[:2] - p0[:2])))
+    scale = max(chord, 1e-3)
+    count = max(int(np.ceil(max(length_m, chord) / _BRIDGE_STEP_M)), 2)
+    t = np.linspace(0.0, 1.0, count + 1)[:, None]
+    xy = (
+        (2 * t**3 - 3 * t**2 + 1) * p0[:2]
+        + (t**3 - 2 * t**2 + t) * scale * t0
+        + (-2 * t**3 + 3 * t**2) * p1[:2]
+        + (t**3 - t**2) * scale * t1
+    )
+    z = p0[2] + (p1[2] - p0[2]) * t
+    return np.hstack([xy, z])

@@ -1,0 +1,218 @@
+"""Export of synthetic segment results (paper III-H): validity, continuity, accuracy."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from shapely.geometry import LineString, Point
+
+from lidar2xodr.config import ExportConfig, Profile, load_profile
+from lidar2xodr.errors import ConfigError, SegmentError
+from lidar2xodr.evaluation.asam_qc import run_asam_qc
+from lidar2xodr.evaluation.checks import check_continuity, check_links
+from lidar2xodr.export import ExportReport, export_map
+from lidar2xodr.export.fit import fit_plan_view
+from lidar2xodr.geometry import eval_cubics, road_xyz, sample_plan_view
+from lidar2xodr.io.opendrive import OpenDrive, ParamPoly3, opendrive_to_bytes, write_opendrive
+
+from .scenario import FRAME, LANE_W, PHI, Scenario, build, truth_xyz, truth_z
+
+
+@pytest.fixture(scope="module")
+def profile() -> Profile:
+    return load_profile("de_motorway")
+
+
+def _export(sc: Scenario, profile: Profile, **kw: object) -> tuple[OpenDrive, ExportReport]:
+    params = ExportConfig(**kw)  # type: ignore[arg-type]
+    return export_map(
+        sc.results,
+        sc.segments,
+        sc.network,
+        frame=FRAME,
+        profile=profile,
+        params=params,
+        accuracy_m=0.05,
+    )
+
+
+@pytest.fixture(scope="module")
+def exported(profile: Profile) -> tuple[Scenario, OpenDrive, ExportReport]:
+    sc = build()
+    doc, report = _export(sc, profile)
+    return sc, doc, report
+
+
+@pytest.fixture(scope="module")
+def written(
+    exported: tuple[Scenario, OpenDrive, ExportReport], tmp_path_factory: pytest.TempPathFactory
+) -> Path:
+    path = tmp_path_factory.mktemp("export") / "map.xodr"
+    write_opendrive(exported[1], path)
+    return path
+
+
+def _main_roads(doc: OpenDrive) -> list:  # type: ignore[type-arg]
+    return [r for r in doc.roads if r.name.startswith("way")]
+
+
+def test_asam_qc_reports_no_errors_and_no_warnings(written: Path) -> None:
+    issues = [i for i in run_asam_qc(written) if i.level in ("error", "warning")]
+    assert issues == []
+
+
+def test_links_resolve_and_joints_are_continuous(
+    exported: tuple[Scenario, OpenDrive, ExportReport],
+) -> None:
+    doc = exported[1]
+    assert check_links(doc) == []
+    assert check_continuity(doc) == []
+    assert all(
+        isinstance(g, ParamPoly3) and g.p_range == "arcLength"
+        for r in _main_roads(doc)
+        for g in r.plan_view
+    )
+
+
+def test_pyxodr_reads_the_same_reference_lines(
+    written: Path, exported: tuple[Scenario, OpenDrive, ExportReport]
+) -> None:
+    from pyxodr.road_objects.network import RoadNetwork
+
+    doc = exported[1]
+    ours = {}
+    for road in doc.roads:
+        s = np.linspace(0.0, road.length_m, int(road.length_m / 0.1) + 2)
+        x, y, _ = sample_plan_view(road.plan_view, s)
+        ours[road.id] = LineString(np.stack([x, y], 1))
+    roads = RoadNetwork(str(written), resolution=0.5).get_roads()
+    assert len(roads) == len(doc.roads)
+    for road in roads:
+        line = ours[str(road.id)]
+        worst = max(line.distance(Point(p[0], p[1])) for p in np.asarray(road.reference_line))
+        assert worst < 0.001, road.id
+
+
+def test_fitted_line_within_tolerance_of_input_and_truth(
+    exported: tuple[Scenario, OpenDrive, ExportReport],
+) -> None:
+    sc, doc, report = exported
+    assert report.fit_residual_max_m < 0.02
+    lines = []
+    for road in _main_roads(doc):
+        s = np.linspace(0.0, road.length_m, int(road.length_m / 0.1) + 2)
+        x, y, _ = sample_plan_view(road.plan_view, s)
+        lines.append(LineString(np.stack([x, y], 1)))
+    truth = np.vstack(list(sc.truth_points.values()))[::20]
+    worst = max(min(ln.distance(Point(p[0], p[1])) for ln in lines) for p in truth)
+    assert worst < 0.02
+    # adaptive pieces: the straight way needs no split, the curved one is not one per edge
+    assert len(_main_roads(doc)[0].plan_view) <= 2
+    assert report.geometries < 4 * len(sc.segments)
+
+
+def test_elevation_superelevation_and_lane_borders(
+    exported: tuple[Scenario, OpenDrive, ExportReport],
+) -> None:
+    doc = exported[1]
+    road = _main_roads(doc)[-1]  # way 20 after the junction
+    s = np.linspace(5.0, road.length_m - 5.0, 50)
+    phi = eval_cubics(road.superelevation, s)
+    assert np.allclose(phi, PHI, atol=2e-3)
+    # the right border of lane -2 vs the truth border 2 (t = w/2 - 2w from the reference)
+    from lidar2xodr.geometry import lane_borders_t
+
+    border = lane_borders_t(road, s)[-2]
+    xyz = road_xyz(road, s, border)
+    x0, y0, _ = sample_plan_view(road.plan_view, np.array([0.0]))
+    start = truth_xyz(np.arange(0.0, 750.0, 0.05), 0.0)
+    s0 = float(np.arange(0.0, 750.0, 0.05)[np.argmin(np.hypot(start[:, 0] - x0, start[:, 1] - y0))])
+    expected = truth_xyz(s0 + s, LANE_W / 2 - 2 * LANE_W)
+    assert np.abs(xyz - expected).max() < 0.05
+    assert np.abs(eval_cubics(road.elevation, s) - truth_z(s0 + s)).max() < 0.02
+
+
+def test_lane_drop_fades_out_and_exit_is_a_junction(
+    exported: tuple[Scenario, OpenDrive, ExportReport],
+) -> None:
+    doc = exported[1]
+    road = _main_roads(doc)[-1]
+    counts = [len([ln for ln in sec.right if ln.type == "driving"]) for sec in road.lane_sections]
+    assert counts[0] == 3 and counts[-1] == 2
+    fading = road.lane_sections[-2]
+    lane3 = next(ln for ln in fading.right if ln.id == -3)
+    length = road.lane_sections[-1].s_m - fading.s_m
+    assert eval_cubics(lane3.widths, np.array([length]))[0] == pytest.approx(0.0, abs=1e-9)
+    assert lane3.successor is None
+    assert len(doc.junctions) == 1
+    types = {ln.type for r in doc.roads for sec in r.lane_sections for ln in sec.right}
+    assert "offRamp" in types
+    assert all(r.lane_offset[0].a == pytest.approx(LANE_W / 2, abs=0.01) for r in _main_roads(doc))
+
+
+def test_header_georeference_bounds_date_and_accuracy(
+    exported: tuple[Scenario, OpenDrive, ExportReport],
+) -> None:
+    doc = exported[1]
+    h = doc.header
+    assert h.geo_reference == FRAME.proj_string
+    assert h.date == ExportConfig().date
+    assert (h.rev_major, h.rev_minor) == (1, 7)
+    for road in doc.roads:
+        x, y, _ = sample_plan_view(road.plan_view, np.linspace(0, road.length_m, 50))
+        assert x.min() >= h.west - 1e-3 and x.max() <= h.east + 1e-3
+        assert y.min() >= h.south - 1e-3 and y.max() <= h.north + 1e-3
+    assert h.user_data["dataQuality.error.xyAbsolute"] == "0.050"
+
+
+def test_identical_inputs_give_identical_bytes(profile: Profile) -> None:
+    first = opendrive_to_bytes(_export(build(), profile)[0])
+    second = opendrive_to_bytes(_export(build(), profile)[0])
+    assert first == second
+
+
+def test_lateral_offset_flags_both_segments(profile: Profile) -> None:
+    doc, report = _export(build(shift_m={"20:1:f": 0.3}), profile)
+    assert any("lateral offset" in r for r in report.flagged["20:0:f"])
+    assert any("lateral offset" in r for r in report.flagged["20:1:f"])
+    assert "10:0:f" not in report.flagged
+    assert check_continuity(doc) == []
+
+
+def test_small_offset_is_not_flagged(profile: Profile) -> None:
+    _, report = _export(build(shift_m={"20:1:f": 0.1}), profile)
+    assert report.flagged == {}
+
+
+def test_failed_segment_is_listed_and_bridged(profile: Profile, tmp_path: Path) -> None:
+    sc = build(drop=("10:1:f",))
+    doc, report = _export(sc, profile)
+    assert report.failed == ("10:1:f",)
+    assert report.converted_length_m == pytest.approx(650.0)
+    assert report.driven_length_m == pytest.approx(750.0)
+    assert "bridged" in report.flagged["10:1:f"][0]
+    total = sum(r.length_m for r in _main_roads(doc))
+    assert total == pytest.approx(749.0, abs=0.05)  # first point s=0.3, last s=749.3
+    assert check_links(doc) == [] and check_continuity(doc) == []
+    path = tmp_path / "bridged.xodr"
+    write_opendrive(doc, path)
+    assert [i for i in run_asam_qc(path) if i.level in ("error", "warning")] == []
+
+
+def test_unsupported_version_is_refused(profile: Profile) -> None:
+    with pytest.raises(ConfigError, match=r"odr_version '1\.9'"):
+        _export(build(), profile, odr_version="1.9")
+
+
+def test_fit_refuses_too_few_points() -> None:
+    with pytest.raises(SegmentError, match="3 points"):
+        fit_plan_view(
+            np.zeros((3, 2)),
+            weights=np.ones(3),
+            tolerance_m=0.02,
+            residual_window_m=10.0,
+            min_piece_m=5.0,
+            max_piece_m=300.0,
+        )
