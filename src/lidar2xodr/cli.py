@@ -99,13 +99,484 @@ def config_cmd(
 
 # @commands: each command below is added by the module that owns it, in pipeline order.
 # @inspect
+@main.command("inspect")
+@click.argument("bags", nargs=-1, required=True, type=click.Path(path_type=Path))
+@click.option("--osm", "osm_path", type=click.Path(path_type=Path), help="OSM map (.osm/.pbf).")
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
+@click.option("--lidar-topic", help="LiDAR topic (default: auto-detect by type).")
+@click.option("--gnss-topic", help="NavSatFix topic (default: auto-detect).")
+@click.option("--imu-topic", help="Imu topic (default: auto-detect).")
+@click.option("--calib", type=click.Path(path_type=Path), help="Extrinsic YAML (io/calib.py).")
+def inspect_cmd(
+    *,
+    bags: tuple[Path, ...],
+    osm_path: Path | None,
+    as_json: bool,
+    lidar_topic: str | None,
+    gnss_topic: str | None,
+    imu_topic: str | None,
+    calib: Path | None,
+) -> None:
+    """Summarise a drive: topics, LiDAR, GNSS, extrinsic (and OSM ways near it)."""
+    from lidar2xodr.io.rosbag import inspect_drive
+
+    report = inspect_drive(
+        bags,
+        lidar_topic=lidar_topic,
+        fix_topic=gnss_topic,
+        imu_topic=imu_topic,
+        calib=calib,
+        osm=osm_path,
+    )
+    if as_json:
+        echo_json(report)
+        return
+    _echo_inspect(report)
+
+
+def _echo_inspect(report: dict[str, Any]) -> None:
+    gnss, lidar, ext = report["gnss"], report["lidar"], report["extrinsic"]
+    echo_table(
+        [(t["name"], t["type"], t["count"], t["rate_hz"]) for t in report["topics"]],
+        ("topic", "type", "count", "rate_hz"),
+    )
+    ppf = lidar["points_per_frame"]
+    box = gnss["bbox_deg"]
+    extrinsic = (
+        f"{ext['parent']} <- {ext['child']} ({ext['source']}) t={ext['translation_m']}"
+        if ext["found"]
+        else f"NOT FOUND: {ext['problem']}"
+    )
+    rows = [
+        ("bags", ", ".join(report["bags"])),
+        ("duration_s", report["duration_s"]),
+        ("distance_m", gnss["distance_m"]),
+        ("pose source", report["pose_source"]),
+        (
+            "gnss",
+            f"{gnss['fixes']} fixes, {gnss['rate_hz']:.2f} Hz, {gnss['gaps']} gaps, "
+            f"max interval {gnss['max_gap_s']:.2f} s",
+        ),
+        ("lidar", f"{lidar['topic']}: {lidar['frames']} frames, {lidar['points']} points"),
+        ("points/frame", f"min {ppf['min']} mean {ppf['mean']:.1f} max {ppf['max']}"),
+        ("fields", ", ".join(lidar["fields"])),
+        ("per-point time", "yes" if lidar["per_point_time"] else "no"),
+        ("dropped non-finite", lidar["dropped_nonfinite"]),
+        ("extrinsic", extrinsic),
+        ("bbox lat", f"{box['lat_min']:.7f} .. {box['lat_max']:.7f}"),
+        ("bbox lon", f"{box['lon_min']:.7f} .. {box['lon_max']:.7f}"),
+    ]
+    click.echo("")
+    echo_table(rows, ("item", "value"))
+    if "osm" in report:
+        click.echo("")
+        tags = ("highway", "ref", "lanes", "oneway", "maxspeed")
+        echo_table(
+            [(w["id"], *(w["tags"].get(k, "") for k in tags)) for w in report["osm"]],
+            ("way", *tags),
+        )
+
+
 # @simulate
+@main.command("simulate")
+@click.option("--scenario", "scenario_name", help="Scenario name (see --list).")
+@click.option("--out", "out_dir", type=out_path, help="Output folder (former output replaced).")
+@click.option("--seed", type=int, help="Road seed (the drive seed follows it).")
+@click.option("--length-km", type=float, help="Road length in km (default: the scenario's).")
+@click.option("--sensor", type=click.Choice(["mid70", "horizon"]), help="LiDAR model.")
+@click.option("--plot", is_flag=True, help="Also write plot.png (top view of a 100 m window).")
+@click.option("--list", "list_only", is_flag=True, help="List the scenarios and exit.")
+def simulate_cmd(
+    *,
+    scenario_name: str | None,
+    out_dir: Path | None,
+    seed: int | None,
+    length_km: float | None,
+    sensor: str | None,
+    plot: bool,
+    list_only: bool,
+) -> None:
+    """Simulate a test drive with exact ground truth (bag, OSM, OpenDRIVE, npz)."""
+    from lidar2xodr.simulation.scenarios import list_scenarios
+
+    if list_only:
+        echo_table(list_scenarios(), ("scenario", "description"))
+        return
+    if scenario_name is None or out_dir is None:
+        raise click.UsageError("--scenario and --out are required (or --list)")
+    from tqdm import tqdm
+
+    from lidar2xodr.simulation.scenarios import get_scenario
+    from lidar2xodr.simulation.simulate import simulate
+
+    get_scenario(scenario_name, seed=seed, length_km=length_km, sensor=sensor)  # fail early
+    with tqdm(total=100, unit="%", desc=scenario_name, leave=False) as bar:
+
+        def progress(fraction: float) -> None:
+            bar.update(round(fraction * 100) - bar.n)
+
+        result = simulate(
+            scenario_name,
+            out_dir,
+            seed=seed,
+            length_km=length_km,
+            sensor=sensor,
+            plot=plot,
+            progress=progress,
+        )
+    stats = result.stats
+    echo_table(
+        [
+            ("scenario", result.scenario.name),
+            ("seed", result.scenario.seed),
+            ("length_m", result.scenario.length_m),
+            ("lidar_frames", stats.frames),
+            ("lidar_points", stats.points),
+            ("duration_s", stats.duration_s),
+            ("out", str(result.out_dir)),
+            ("files", ", ".join(result.files)),
+        ],
+        ("item", "value"),
+    )
+
+
 # @segment
+@main.command("segment")
+@click.argument("bags", nargs=-1, required=True, type=existing_path)
+@click.option("--osm", "osm_path", required=True, type=existing_path, help="OSM map (.osm/.pbf).")
+@click.option("--workspace", required=True, type=out_path, help="Workspace folder to build.")
+@click.option("--profile", help="Profile name or TOML path (default de_motorway).")
+@click.option("--config", "config_path", type=existing_path, help="Config TOML.")
+@click.option("--lidar-topic", help="LiDAR topic (default: auto-detect by type).")
+@click.option("--gnss-topic", help="NavSatFix topic (default: auto-detect).")
+@click.option("--imu-topic", help="Imu topic (default: auto-detect).")
+@click.option("--calib", type=existing_path, help="Extrinsic YAML (io/calib.py).")
+@click.option("--force", is_flag=True, help="Rebuild even if the workspace is up to date.")
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
+def segment_cmd(
+    *,
+    bags: tuple[Path, ...],
+    osm_path: Path,
+    workspace: Path,
+    profile: str | None,
+    config_path: Path | None,
+    lidar_topic: str | None,
+    gnss_topic: str | None,
+    imu_topic: str | None,
+    calib: Path | None,
+    force: bool,
+    as_json: bool,
+) -> None:
+    """Cut a drive into OSM-edge segments and store them in a workspace (paper III-B)."""
+    from lidar2xodr.config import load_config
+    from lidar2xodr.pipeline import segment_drive
+
+    with ProgressReporter() as progress:
+        store = segment_drive(
+            bags,
+            osm_path,
+            workspace,
+            config=load_config(config_path, profile=profile),
+            lidar_topic=lidar_topic,
+            fix_topic=gnss_topic,
+            imu_topic=imu_topic,
+            calib=calib,
+            force=force,
+            progress=progress,
+        )
+    records = list(store.manifest().values())
+    if as_json:
+        echo_json([r.to_json() for r in records])
+        return
+    echo_table(
+        [
+            (r.id, r.way_id, r.edge_id, r.length_m, r.passes, r.frames, r.points, r.status)
+            for r in records
+        ],
+        ("id", "way", "edge", "length_m", "passes", "frames", "points", "status"),
+    )
+
+
+class ProgressReporter:
+    """``progress(stage, done, total)``: a tqdm bar on a terminal, else a log line per 10 %."""
+
+    def __init__(self) -> None:
+        import sys
+
+        self._terminal = sys.stderr.isatty()
+        self._bars: dict[str, Any] = {}
+        self._logged: dict[str, int] = {}
+
+    def __enter__(self) -> ProgressReporter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for bar in self._bars.values():
+            bar.close()
+
+    def __call__(self, stage: str, done: float, total: float) -> None:
+        if self._terminal:
+            from tqdm import tqdm
+
+            bar = self._bars.get(stage)
+            if bar is None:
+                bar = self._bars[stage] = tqdm(total=round(total, 1), desc=stage, leave=False)
+            bar.n = round(done, 1)
+            bar.refresh()
+            return
+        tenth = int(10 * done / total) if total > 0 else 10
+        if tenth > self._logged.get(stage, -1):
+            self._logged[stage] = tenth
+            log.info("%s: %d %%", stage, 10 * tenth)
+
+
 # @segment-plot
 # @build
+def _executor_options(func: Any) -> Any:
+    for option in reversed(
+        [
+            click.option("--jobs", type=int, help="Worker processes (default: all cores)."),
+            click.option("--scheduler", help="Dask scheduler address tcp://HOST:PORT."),
+            click.option("--dask-workers", type=int, help="Start a local Dask cluster."),
+        ]
+    ):
+        func = option(func)
+    return func
+
+
+@main.command("build")
+@click.argument("bags", nargs=-1, required=True, type=existing_path)
+@click.option("--osm", "osm_path", required=True, type=existing_path, help="OSM map (.osm/.pbf).")
+@click.option("--out", required=True, type=out_path, help="OpenDRIVE file to write.")
+@click.option("--workspace", type=out_path, help="Workspace folder (default: OUT.workspace).")
+@click.option("--profile", help="Profile name or TOML path (default de_motorway).")
+@click.option("--config", "config_path", type=existing_path, help="Config TOML.")
+@_executor_options
+@click.option("--lidar-topic", help="LiDAR topic (default: auto-detect by type).")
+@click.option("--gnss-topic", help="NavSatFix topic (default: auto-detect).")
+@click.option("--imu-topic", help="Imu topic (default: auto-detect).")
+@click.option("--calib", type=existing_path, help="Extrinsic YAML (io/calib.py).")
+@click.option("--scenario", "scenario_out", type=out_path, help="Also write OpenSCENARIO here.")
+@click.option("--objects-topic", help="Object list topic for --scenario (default: auto).")
+@click.option("--min-track-s", default=2.0, show_default=True, help="Shortest track kept.")
+@click.option("--force", is_flag=True, help="Redo finished segments.")
+@click.option("--json", "as_json", is_flag=True, help="Print the run statistics as JSON.")
+def build_cmd(
+    *,
+    bags: tuple[Path, ...],
+    osm_path: Path,
+    out: Path,
+    workspace: Path | None,
+    profile: str | None,
+    config_path: Path | None,
+    jobs: int | None,
+    scheduler: str | None,
+    dask_workers: int | None,
+    lidar_topic: str | None,
+    gnss_topic: str | None,
+    imu_topic: str | None,
+    calib: Path | None,
+    scenario_out: Path | None,
+    objects_topic: str | None,
+    min_track_s: float,
+    force: bool,
+    as_json: bool,
+) -> None:
+    """Build the OpenDRIVE map of a drive: segment, extract, export (paper Fig. 2)."""
+    from lidar2xodr.config import load_config
+    from lidar2xodr.pipeline import build
+
+    with ProgressReporter() as progress:
+        stats = build(
+            bags,
+            osm_path,
+            out,
+            workspace=workspace or out.with_name(out.name + ".workspace"),
+            config=load_config(config_path, profile=profile),
+            jobs=jobs,
+            scheduler=scheduler,
+            dask_workers=dask_workers,
+            lidar_topic=lidar_topic,
+            fix_topic=gnss_topic,
+            imu_topic=imu_topic,
+            calib=calib,
+            scenario=scenario_out,
+            objects_topic=objects_topic,
+            min_track_s=min_track_s,
+            force=force,
+            progress=progress,
+        )
+    if as_json:
+        echo_json(stats.as_dict())
+        return
+    echo_run_summary(stats)
+    click.echo(f"wrote {out}" + (f" and {scenario_out}" if scenario_out else ""))
+
+
+def echo_run_summary(stats: Any) -> None:
+    """The closing summary of a run (paper IV: success rate, processing time)."""
+    echo_table(
+        [
+            ("segments", stats.segments),
+            (
+                "done / flagged / failed / manual",
+                f"{stats.done} / {stats.flagged} / {stats.failed} / {stats.manual}",
+            ),
+            ("length driven (m)", stats.driven_length_m),
+            ("length converted (m)", stats.converted_length_m),
+            ("success rate by distance", f"{100 * stats.success_rate:.1f} %"),
+            ("driving time (s)", stats.driving_time_s),
+            ("processing time (s)", stats.processing_time_s),
+            *((f"  {stage} (s)", t) for stage, t in stats.stage_time_s.items()),
+            ("real-time factor", f"{stats.real_time_factor:.3f}"),
+            ("peak memory (MB)", stats.peak_memory_mb),
+        ],
+        ("run", "value"),
+    )
+    for segment_id, reason in stats.failed_reasons.items():
+        click.echo(f"failed  {segment_id}: {reason}")
+    for segment_id, reasons in stats.flagged_reasons.items():
+        click.echo(f"flagged {segment_id}: {'; '.join(reasons)}")
+
+
 # @export
+@main.command("export")
+@click.argument("workspace", type=existing_path)
+@click.option("--out", required=True, type=out_path, help="OpenDRIVE file to write.")
+def export_cmd(workspace: Path, out: Path) -> None:
+    """Re-export the map from a workspace without reprocessing (after manual correction)."""
+    from lidar2xodr.pipeline import export_workspace
+    from lidar2xodr.segmentation.workspace import Workspace
+
+    report = export_workspace(Workspace.open(workspace), out)
+    click.echo(
+        f"wrote {out}: {report.roads} roads, {report.junctions} junctions, "
+        f"{report.converted_length_m:.0f} of {report.driven_length_m:.0f} m converted"
+    )
+    for segment_id in report.failed:
+        click.echo(f"for manual work: {segment_id}")
+
+
 # @evaluate
+@main.command("evaluate")
+@click.argument("maps", nargs=-1, required=True, type=existing_path)
+@click.option("--reference", type=existing_path, help="Reference map (.xodr).")
+@click.option("--reference-index", type=int, help="Use MAPS[K] as the reference.")
+@click.option("--json", "as_json", is_flag=True, help="Print the figures as JSON.")
+@click.option("--plot", type=out_path, help="Draw both maps, errors coloured (PNG).")
+@click.option("--step-m", type=float, default=0.5, show_default=True, help="Sample spacing.")
+@click.option(
+    "--coverage-radius-m", type=float, default=1.0, show_default=True,
+    help="Samples farther than this from the reference do not count.",
+)  # fmt: skip
+def evaluate_cmd(
+    *,
+    maps: tuple[Path, ...],
+    reference: Path | None,
+    reference_index: int | None,
+    as_json: bool,
+    plot: Path | None,
+    step_m: float,
+    coverage_radius_m: float,
+) -> None:
+    """Accuracy of MAPS against a reference map (paper IV, Table I)."""
+    from lidar2xodr.evaluation.metrics import evaluate_files
+
+    rows = evaluate_files(
+        list(maps),
+        reference=reference,
+        reference_index=reference_index,
+        step_m=step_m,
+        coverage_radius_m=coverage_radius_m,
+        plot=plot,
+    )
+    if as_json:
+        echo_json({name: e.as_dict() for name, e in rows})
+        return
+    header = ["map", "RMSE m", "mean m", "σ m", "evaluated km", "coverage %", "border RMSE m",
+              "lanes %", "marks %", "gaps", "kinks"]  # fmt: skip
+    table = [
+        [name, e.rmse_m, e.mean_m, e.std_m, e.evaluated_length_m / 1000, 100 * e.coverage,
+         e.lane_border_rmse_m, 100 * e.lane_count_agreement, 100 * e.road_mark_agreement,
+         e.gaps, e.kinks]
+        for name, e in rows
+    ]  # fmt: skip
+    echo_table(table, header)
+    click.echo(f"samples every {step_m} m; only samples within {coverage_radius_m} m of the "
+               "reference count toward RMSE, mean and σ")  # fmt: skip
+
+
 # @demo
 # @scenario
+@main.command("scenario")
+@click.argument("bags", nargs=-1, required=True, type=existing_path)
+@click.option("--xodr", required=True, type=existing_path, help="The drive's OpenDRIVE map.")
+@click.option("--out", required=True, type=out_path, help="OpenSCENARIO file to write.")
+@click.option("--objects-topic", help="Object list topic (default: auto-detect by type).")
+@click.option("--min-track-s", default=2.0, show_default=True, help="Shortest track kept (s).")
+@click.option("--gnss-topic", help="NavSatFix topic (default: auto-detect).")
+@click.option("--imu-topic", help="Imu topic (default: auto-detect).")
+def scenario_cmd(
+    *,
+    bags: tuple[Path, ...],
+    xodr: Path,
+    out: Path,
+    objects_topic: str | None,
+    min_track_s: float,
+    gnss_topic: str | None,
+    imu_topic: str | None,
+) -> None:
+    """Write the recorded ego and traffic as OpenSCENARIO 1.2 on the map (paper IV)."""
+    from lidar2xodr.pipeline import write_drive_scenario
+
+    count = write_drive_scenario(
+        bags,
+        xodr,
+        out,
+        objects_topic=objects_topic,
+        min_track_s=min_track_s,
+        fix_topic=gnss_topic,
+        imu_topic=imu_topic,
+    )
+    click.echo(f"wrote {out}: {count} entities on {xodr}")
+
+
 # @report
+@main.command("report")
+@click.argument("workspace", type=existing_path)
+@click.option("--out", required=True, type=out_path, help="HTML file to write.")
+@click.option("--reference", type=existing_path, help="Reference OpenDRIVE map (accuracy).")
+@click.option("--xodr", type=existing_path, help="The exported map (default: export it).")
+def report_cmd(workspace: Path, out: Path, reference: Path | None, xodr: Path | None) -> None:
+    """One self-contained HTML page: overview, run table, accuracy, failed/flagged plots."""
+    from lidar2xodr.review.report import report
+    from lidar2xodr.segmentation.workspace import Workspace
+
+    report(Workspace.open(workspace), out, reference=reference, xodr=xodr)
+    click.echo(f"wrote {out}")
+
+
 # @geojson
+@main.command("export-geojson")
+@click.argument("workspace", type=existing_path)
+@click.option("--out", required=True, type=out_path, help="GeoJSON file to write (WGS84).")
+def export_geojson_cmd(workspace: Path, out: Path) -> None:
+    """Reference lines and stripes of every segment as GeoJSON for QGIS."""
+    from lidar2xodr.review.segments_geojson import export_geojson
+    from lidar2xodr.segmentation.workspace import Workspace
+
+    count = export_geojson(Workspace.open(workspace), out)
+    click.echo(f"wrote {out}: {count} features")
+
+
+@main.command("import-geojson")
+@click.argument("workspace", type=existing_path)
+@click.argument("geojson", type=existing_path)
+def import_geojson_cmd(workspace: Path, geojson: Path) -> None:
+    """Take back hand-edited reference lines; their segments become "manual"."""
+    from lidar2xodr.review.segments_geojson import import_geojson
+    from lidar2xodr.segmentation.workspace import Workspace
+
+    changed = import_geojson(Workspace.open(workspace), geojson)
+    echo_table([(sid, "manual") for sid in changed], ("segment", "status"))
+    click.echo(f"{len(changed)} segment(s) changed")

@@ -649,3 +649,317 @@ def extract_task(workspace_path: str, segment_id: str) -> SegmentOutcome:
     return SegmentOutcome(
         result.status, result.reason, time.perf_counter() - start_s, dict(result.quality), flags
     )
+
+
+def neighbour_task(workspace_path: str, segment_id: str) -> SegmentOutcome:
+    """Second chance for a failed or ambiguous segment: extract again with the results of
+    the segments before and after it (issue 5, beyond the paper)."""
+    from lidar2xodr.extraction import extract_segment
+
+    start_s = time.perf_counter()
+    workspace = Workspace.open(workspace_path)
+    neighbours = [
+        result
+        for other in _neighbour_ids(workspace, segment_id)
+        if (result := workspace.read_result(other)) is not None
+        and result.status is not SegmentStatus.FAILED
+    ]
+    data = workspace.read_segment_data(segment_id)
+    result = extract_segment(
+        data,
+        profile=workspace.config.profile,
+        params=workspace.config.extraction,
+        neighbours=neighbours,
+    )
+    workspace.write_result(result)
+    flags = (result.reason,) if result.status is SegmentStatus.FLAGGED and result.reason else ()
+    return SegmentOutcome(
+        result.status, result.reason, time.perf_counter() - start_s, dict(result.quality), flags
+    )
+
+
+def _neighbour_ids(workspace: Workspace, segment_id: str) -> list[str]:
+    """Segments sharing an OSM node with this one (the graph neighbours), else time order."""
+    segment = workspace.read_segment(segment_id)
+    nodes = {segment.edge.from_node, segment.edge.to_node}
+    ids = workspace.segment_ids()
+    linked = [
+        other
+        for other in ids
+        if other != segment_id
+        and {
+            workspace.read_segment(other).edge.from_node,
+            workspace.read_segment(other).edge.to_node,
+        }
+        & nodes
+    ]
+    if linked:
+        return linked
+    k = ids.index(segment_id)
+    return [ids[i] for i in (k - 1, k + 1) if 0 <= i < len(ids)]
+
+
+# =========================================================================== build, export
+@dataclass(frozen=True, slots=True)
+class RunStats:
+    """Figures of one run (paper IV: success rate by distance, processing vs driving time)."""
+
+    segments: int
+    done: int
+    flagged: int
+    failed: int
+    manual: int
+    driven_length_m: float
+    converted_length_m: float
+    driving_time_s: float
+    processing_time_s: float
+    stage_time_s: Mapping[str, float]
+    peak_memory_mb: float
+    failed_reasons: Mapping[str, str]
+    flagged_reasons: Mapping[str, tuple[str, ...]]
+
+    @property
+    def success_rate(self) -> float:
+        """Share of the driven distance converted into the map."""
+        return self.converted_length_m / self.driven_length_m if self.driven_length_m else 0.0
+
+    @property
+    def real_time_factor(self) -> float:
+        """Processing time / driving time (below 1: faster than real time)."""
+        return self.processing_time_s / self.driving_time_s if self.driving_time_s else 0.0
+
+    def as_dict(self) -> dict[str, Any]:
+        data = {name: getattr(self, name) for name in self.__dataclass_fields__}
+        data["success_rate"] = self.success_rate
+        data["real_time_factor"] = self.real_time_factor
+        data["stage_time_s"] = dict(self.stage_time_s)
+        data["failed_reasons"] = dict(self.failed_reasons)
+        data["flagged_reasons"] = {k: list(v) for k, v in self.flagged_reasons.items()}
+        return data
+
+
+def export_workspace(workspace: Workspace, out: Path, *, accuracy_m: float | None = None) -> Any:
+    """Export the map from the results in ``workspace`` (paper III-H); no reprocessing.
+
+    Uses every result whose status is done, flagged or manual; failed segments are listed
+    in the report for manual work. Segments the export flags (lateral offset to a neighbour)
+    get status flagged with the reason in the manifest. Returns the ExportReport.
+    """
+    from lidar2xodr.export import export_map
+    from lidar2xodr.io.opendrive import write_opendrive
+
+    manifest = workspace.manifest()
+    if not manifest:
+        raise WorkspaceError(f"{workspace.path}: no segments (run segment or build first)")
+    segments = [workspace.read_segment(s) for s in workspace.segment_ids()]
+    results = []
+    for segment in segments:
+        if manifest[segment.id].status in FINISHED:
+            result = workspace.read_result(segment.id)
+            if result is not None:
+                results.append(result)
+    failed = [s.id for s in segments if s.id not in {r.segment_id for r in results}]
+    doc, report = export_map(
+        results,
+        segments,
+        workspace.network,
+        frame=workspace.frame,
+        profile=workspace.config.profile,
+        params=workspace.config.export,
+        failed=failed,
+        accuracy_m=accuracy_m,
+    )
+    write_opendrive(doc, out)
+    _record_flags(workspace, report.flagged)
+    return report
+
+
+def _record_flags(workspace: Workspace, flagged: Mapping[str, tuple[str, ...]]) -> None:
+    manifest = workspace.manifest()
+    changed = [
+        replace(
+            manifest[segment_id],
+            status=SegmentStatus.FLAGGED,
+            reason="; ".join(reasons),
+            flags=tuple(reasons),
+        )
+        for segment_id, reasons in sorted(flagged.items())
+        if segment_id in manifest and manifest[segment_id].status is SegmentStatus.DONE
+    ]
+    if changed:
+        workspace.update_manifest(changed)
+
+
+def build(
+    bags: Sequence[Path],
+    osm: Path,
+    out: Path,
+    *,
+    workspace: Path,
+    config: Config,
+    jobs: int | None = None,
+    scheduler: str | None = None,
+    dask_workers: int | None = None,
+    lidar_topic: str | None = None,
+    fix_topic: str | None = None,
+    imu_topic: str | None = None,
+    calib: Path | None = None,
+    scenario: Path | None = None,
+    objects_topic: str | None = None,
+    min_track_s: float = 2.0,
+    force: bool = False,
+    progress: Progress | None = None,
+) -> RunStats:
+    """The main job, Fig. 2 of the paper: segment -> extract every segment -> export.
+
+    Extraction runs twice: every segment on its own, then the failed and ambiguous ones
+    again with their neighbours' results. Run statistics go to ``run_stats.json`` in the
+    workspace.
+    """
+    times: dict[str, float] = {}
+    clock = time.perf_counter()
+    store = segment_drive(
+        bags,
+        osm,
+        workspace,
+        config=config,
+        lidar_topic=lidar_topic,
+        fix_topic=fix_topic,
+        imu_topic=imu_topic,
+        calib=calib,
+        force=force,
+        progress=progress,
+    )
+    times["segment"], clock = time.perf_counter() - clock, time.perf_counter()
+
+    def run(task: SegmentTask, ids: Sequence[str] | None, redo: bool) -> None:
+        run_segments(
+            store,
+            task,
+            ids,
+            jobs=jobs,
+            scheduler=scheduler,
+            dask_workers=dask_workers,
+            force=redo,
+            progress=progress,
+        )
+
+    run(extract_task, None, force)
+    retry = _second_chance(store)
+    if retry:
+        log.info("%d segments again with their neighbours: %s", len(retry), ", ".join(retry))
+        run(neighbour_task, retry, True)
+    times["extract"], clock = time.perf_counter() - clock, time.perf_counter()
+    report = export_workspace(store, out)
+    times["export"], clock = time.perf_counter() - clock, time.perf_counter()
+    if scenario is not None:
+        write_drive_scenario(
+            bags, out, scenario, objects_topic=objects_topic, min_track_s=min_track_s
+        )
+        times["scenario"] = time.perf_counter() - clock
+    stats = _run_stats(store, report, times)
+    _write_json_atomic(store.path / "run_stats.json", stats.as_dict())
+    return stats
+
+
+def _second_chance(workspace: Workspace) -> list[str]:
+    """Failed segments, and done ones whose lane assignment was a guess."""
+    retry = []
+    for segment_id, record in workspace.manifest().items():
+        if record.status is SegmentStatus.FAILED:
+            retry.append(segment_id)
+        elif record.status is SegmentStatus.DONE:
+            result = workspace.read_result(segment_id)
+            if result is not None and int(result.quality.get("ambiguous", 0) or 0):
+                retry.append(segment_id)
+    return retry
+
+
+def _run_stats(workspace: Workspace, report: Any, times: Mapping[str, float]) -> RunStats:
+    import resource
+
+    manifest = workspace.manifest()
+    counts = dict.fromkeys(SegmentStatus, 0)
+    for record in manifest.values():
+        counts[record.status] += 1
+    driving_s = 0.0
+    for segment_id in workspace.segment_ids():
+        for p in workspace.read_segment(segment_id).passes:
+            driving_s += (p.end_ns - p.start_ns) / 1e9
+    peak_kb = max(
+        resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
+        resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss,
+    )
+    return RunStats(
+        segments=len(manifest),
+        done=counts[SegmentStatus.DONE],
+        flagged=counts[SegmentStatus.FLAGGED],
+        failed=counts[SegmentStatus.FAILED],
+        manual=counts[SegmentStatus.MANUAL],
+        driven_length_m=float(report.driven_length_m),
+        converted_length_m=float(report.converted_length_m),
+        driving_time_s=driving_s,
+        processing_time_s=float(sum(times.values())),
+        stage_time_s=dict(times),
+        peak_memory_mb=peak_kb / 1024.0,
+        failed_reasons={
+            k: r.reason for k, r in manifest.items() if r.status is SegmentStatus.FAILED
+        },
+        flagged_reasons={
+            k: r.flags or (r.reason,)
+            for k, r in manifest.items()
+            if r.status is SegmentStatus.FLAGGED
+        },
+    )
+
+
+def _write_json_atomic(path: Path, data: Any) -> None:
+    import json
+
+    from lidar2xodr.segmentation.workspace import atomic_write_bytes
+
+    atomic_write_bytes(path, (json.dumps(data, indent=2, sort_keys=True) + "\n").encode())
+
+
+def write_drive_scenario(
+    bags: Sequence[Path],
+    xodr: Path,
+    out: Path,
+    *,
+    objects_topic: str | None = None,
+    min_track_s: float = 2.0,
+    fix_topic: str | None = None,
+    imu_topic: str | None = None,
+) -> int:
+    """OpenSCENARIO of the recorded drive on ``xodr`` (paper IV): ego + tracked objects in
+    the map's own projection; the map referenced relative to ``out``. Returns the number of
+    entities written."""
+    from lidar2xodr.export.scenario import build_scenario
+    from lidar2xodr.io.opendrive import read_opendrive
+    from lidar2xodr.io.openscenario import write_scenario
+    from lidar2xodr.io.rosbag import DriveReader
+
+    header = read_opendrive(xodr).header
+    try:
+        frame = LocalFrame.from_proj_string(header.geo_reference)
+    except ValueError as err:
+        raise InputError(f"{xodr}: geoReference is not a lidar2xodr frame: {err}") from err
+    with DriveReader(
+        list(bags),
+        fix_topic=fix_topic,
+        imu_topic=imu_topic,
+        objects_topic=objects_topic,
+        require_lidar=False,
+    ) as reader:
+        if reader.selection.objects is None:
+            raise InputError(f"{bags[0]}: no object list topic (give --objects-topic)")
+        trajectory = reader.read_trajectory()
+        scenario = build_scenario(
+            trajectory,
+            reader.iter_objects(),
+            frame=frame,
+            xodr_relpath=os.path.relpath(xodr.resolve(), out.resolve().parent),
+            min_track_s=min_track_s,
+        )
+    write_scenario(scenario, out)
+    return len(scenario.tracks)
