@@ -507,6 +507,37 @@ def evaluate_cmd(
 
 
 # @demo
+@main.command("demo")
+@click.option("--out", type=out_path, default=Path("lidar2xodr-demo"), show_default=True)
+@click.option("--scenario", default="gentle", show_default=True, help="Simulator scenario.")
+@click.option("--length-km", default=2.0, show_default=True, help="Length of the drive.")
+@click.option("--jobs", type=int, help="Worker processes (default: all cores).")
+def demo_cmd(out: Path, scenario: str, length_km: float, jobs: int | None) -> None:
+    """Simulate a short drive, build its map, evaluate it against the truth (a few minutes)."""
+    from lidar2xodr.pipeline import run_demo
+
+    with ProgressReporter() as progress:
+        result = run_demo(out, scenario=scenario, length_km=length_km, jobs=jobs, progress=progress)
+    echo_run_summary(result.stats)
+    ev = result.evaluation
+    click.echo("")
+    echo_table(
+        [
+            ("RMSE (m)", 0.337, ev.rmse_m),
+            ("mean distance (m)", 0.243, ev.mean_m),
+            ("standard deviation (m)", 0.201, ev.std_m),
+            ("evaluated length (km)", 44.8, ev.evaluated_length_m / 1000),
+            ("coverage of the truth (%)", "-", 100 * ev.coverage),
+            ("lane-border RMSE (m)", "-", ev.lane_border_rmse_m),
+            ("success rate by distance (%)", 91.6, 100 * result.stats.success_rate),
+        ],
+        ("accuracy against the ground truth", "paper (Table I)", "this run"),
+    )
+    click.echo("")
+    for name, path in result.files.items():
+        click.echo(f"{name:18s} {path}")
+
+
 # @scenario
 @main.command("scenario")
 @click.argument("bags", nargs=-1, required=True, type=existing_path)
