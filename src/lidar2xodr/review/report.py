@@ -1,0 +1,248 @@
+"""The run report: one self-contained HTML page per workspace (paper III-B, III-H, IV).
+
+At scale some segments fail or are flagged; the paper keeps them for manual quality control.
+The page shows what happened so that a person can decide which segment to fix:
+
+- the overview (OSM ways, trajectory, reference lines coloured by status),
+- the run table (one row per segment of the manifest; table id ``segments``),
+- the accuracy table against a reference map when one is given (paper IV, Table I; id
+  ``accuracy``),
+- the diagnostic plot of every failed or flagged segment (paper Fig. 4).
+
+Images are embedded as data URIs; the page has no script and its Content-Security-Policy
+forbids any request, so it works offline (:mod:`lidar2xodr.review.html`).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import tempfile
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+from pyproj import CRS, Transformer
+from pyproj.exceptions import CRSError
+
+from lidar2xodr.errors import InputError, OpenDriveError, WorkspaceError
+from lidar2xodr.io.opendrive import OpenDrive
+from lidar2xodr.model import FloatArray, SegmentResult, SegmentStatus
+from lidar2xodr.review.html import Table, render_page
+from lidar2xodr.review.overview import overview_png, simple_segment_png
+from lidar2xodr.segmentation.workspace import SegmentRecord, Workspace, atomic_write_bytes
+
+log = logging.getLogger(__name__)
+
+RUN_HEADER = ("segment", "way", "length_m", "status", "reason", "flags", "stripes", "time_s")
+REVIEW_STATUSES = frozenset({SegmentStatus.FAILED, SegmentStatus.FLAGGED})
+_ACCURACY_FIGURES = (
+    ("rmse_m", "RMSE of the reference line (m)"),
+    ("mean_m", "mean distance (m)"),
+    ("std_m", "standard deviation (m)"),
+    ("max_m", "largest distance (m)"),
+    ("evaluated_length_m", "evaluated length (m)"),
+    ("candidate_length_m", "length of our map (m)"),
+    ("reference_length_m", "length of the reference (m)"),
+    ("coverage", "coverage of the reference"),
+    ("lane_border_rmse_m", "RMSE of the lane borders (m)"),
+    ("lane_count_agreement", "lane count agreement"),
+    ("road_mark_agreement", "road mark agreement"),
+    ("gaps", "geometry gaps"),
+    ("kinks", "geometry kinks"),
+    ("length_errors", "geometry length errors"),
+)
+_MAP_STEP_M = 1.0
+
+
+def report(
+    workspace: Workspace,
+    out: Path,
+    *,
+    reference: Path | None = None,
+    xodr: Path | None = None,
+) -> None:
+    """Write the run report of ``workspace`` to ``out`` (HTML, written atomically).
+
+    ``xodr``: the exported map, drawn in the overview and evaluated; ``reference``: a reference
+    OpenDRIVE map for the accuracy table (when ``xodr`` is not given the map is exported from
+    the workspace into a temporary file first).
+    """
+    records = list(workspace.manifest().values())
+    results = _results(workspace, records)
+    map_lines = map_lines_m(workspace, xodr) if xodr is not None else []
+    tables = [run_table(records)]
+    if reference is not None:
+        tables.append(accuracy_table(workspace, reference=reference, xodr=xodr))
+    page = render_page(
+        title=f"lidar2xodr run report: {workspace.path.name}",
+        intro=_intro(records),
+        overview_png=overview_png(
+            workspace, records=records, results=results, map_lines_m=map_lines
+        ),
+        tables=tables,
+        figures=review_figures(workspace, records, results),
+    )
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_bytes(out, page.encode("utf-8"))
+    log.info("%s: report of %d segments", out, len(records))
+
+
+def _results(workspace: Workspace, records: Sequence[SegmentRecord]) -> dict[str, SegmentResult]:
+    found = {r.id: workspace.read_result(r.id) for r in records}
+    return {sid: result for sid, result in found.items() if result is not None}
+
+
+def _intro(records: Sequence[SegmentRecord]) -> str:
+    total_m = sum(r.length_m for r in records)
+    counts = {s: sum(r.status == s for r in records) for s in SegmentStatus}
+    converted_m = sum(r.length_m for r in records if r.status not in _UNCONVERTED)
+    share = converted_m / total_m if total_m > 0 else math.nan
+    parts = ", ".join(f"{n} {s}" for s, n in counts.items() if n)
+    return (
+        f"{len(records)} segments ({parts}); {total_m:.1f} m driven, {converted_m:.1f} m "
+        f"converted ({share:.1%})."
+    )
+
+
+_UNCONVERTED = frozenset({SegmentStatus.FAILED, SegmentStatus.PENDING})
+
+
+def run_table(records: Sequence[SegmentRecord]) -> Table:
+    """One row per manifest record, rows classed by status (the page colours them)."""
+    rows = [
+        (
+            r.id,
+            r.way_id,
+            r.length_m,
+            str(r.status),
+            r.reason,
+            "; ".join(r.flags),
+            r.stripes,
+            r.time_s,
+        )
+        for r in records
+    ]
+    return Table(
+        "Segments", RUN_HEADER, rows, [str(r.status) for r in records], table_id="segments"
+    )
+
+
+def accuracy_table(workspace: Workspace, *, reference: Path, xodr: Path | None) -> Table:
+    """The figures of :func:`lidar2xodr.evaluation.metrics.evaluate_maps` (paper IV)."""
+    from lidar2xodr.evaluation.metrics import evaluate_maps
+    from lidar2xodr.io.opendrive import read_opendrive
+
+    params = workspace.config.evaluation
+    ref_doc = read_opendrive(Path(reference))
+    candidate = read_opendrive(Path(xodr)) if xodr is not None else _exported_map(workspace)
+    figures = evaluate_maps(
+        candidate,
+        ref_doc,
+        step_m=params.sample_step_m,
+        coverage_radius_m=params.coverage_radius_m,
+    ).as_dict()
+    rows = [(label, _figure_text(figures[key])) for key, label in _ACCURACY_FIGURES]
+    title = f"Accuracy against {Path(reference).name}"
+    return Table(title, ("figure", "value"), rows, table_id="accuracy")
+
+
+def _figure_text(value: object) -> str:
+    if value is None:
+        return "n/a"
+    if isinstance(value, float):
+        return f"{value:.3f}"
+    return str(value)
+
+
+def _exported_map(workspace: Workspace) -> OpenDrive:
+    """The map exported from the workspace's results (a temporary file)."""
+    from lidar2xodr.io.opendrive import read_opendrive
+    from lidar2xodr.pipeline import export_workspace
+
+    with tempfile.TemporaryDirectory(prefix="lidar2xodr-report-") as tmp:
+        path = Path(tmp) / "map.xodr"
+        export_workspace(workspace, path)
+        return read_opendrive(path)
+
+
+def map_lines_m(workspace: Workspace, xodr: Path) -> list[FloatArray]:
+    """Reference lines (M, 2) of every road of an OpenDRIVE map, in the workspace's map frame.
+
+    The file frame is taken to the geoReference's projected frame (header offset), then,
+    unless that is the workspace's own projection, through WGS84 into it.
+    """
+    from lidar2xodr.evaluation.metrics import projected_xy
+    from lidar2xodr.geometry import sample_plan_view
+    from lidar2xodr.io.opendrive import read_opendrive
+
+    doc = read_opendrive(Path(xodr))
+    to_frame = _to_workspace_frame(workspace, doc.header.geo_reference, xodr)
+    lines = []
+    for road in doc.roads:
+        if not road.plan_view or road.length_m <= 0:
+            continue
+        count = max(math.ceil(road.length_m / _MAP_STEP_M), 1) + 1
+        x, y, _ = sample_plan_view(road.plan_view, np.linspace(0.0, road.length_m, count))
+        px, py = projected_xy(doc.header, x, y)
+        lines.append(np.column_stack(to_frame.transform(px, py)))
+    return lines
+
+
+def _to_workspace_frame(
+    workspace: Workspace, geo_reference: str, xodr: Path
+) -> Transformer | _Identity:
+    ours = workspace.frame.proj_string
+    if not geo_reference.strip() or geo_reference.strip() == ours:
+        return _Identity()
+    try:
+        source = CRS.from_user_input(geo_reference)
+    except CRSError as err:
+        raise OpenDriveError(f"{xodr}: geoReference {geo_reference!r} is not a CRS") from err
+    return Transformer.from_crs(source, CRS.from_proj4(ours), always_xy=True)
+
+
+class _Identity:
+    def transform(self, x: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatArray]:
+        return x, y
+
+
+def review_figures(
+    workspace: Workspace,
+    records: Sequence[SegmentRecord],
+    results: Mapping[str, SegmentResult],
+) -> dict[str, bytes]:
+    """Caption -> PNG of the diagnostic plot of every failed or flagged segment."""
+    figures: dict[str, bytes] = {}
+    for record in records:
+        if record.status not in REVIEW_STATUSES:
+            continue
+        caption = _caption(record)
+        try:
+            figures[caption] = segment_png(workspace, record.id, results.get(record.id))
+        except (WorkspaceError, InputError) as err:
+            log.warning("%s: no plot for segment %s: %s", workspace.path, record.id, err)
+    return figures
+
+
+def _caption(record: SegmentRecord) -> str:
+    text = f"segment {record.id} (way {record.way_id}): {record.status}"
+    if record.reason:
+        text += f", {record.reason}"
+    if record.flags:
+        text += f"; flags: {'; '.join(record.flags)}"
+    return text
+
+
+def segment_png(workspace: Workspace, segment_id: str, result: SegmentResult | None) -> bytes:
+    """The segment's diagnostic plot (paper Fig. 4); without a result, marking candidates and
+    trajectory only."""
+    params = workspace.config.extraction
+    data = workspace.read_segment_data(segment_id)
+    return simple_segment_png(
+        data,
+        result,
+        threshold=params.reflectivity_threshold,
+        diffuse_scale=params.diffuse_scale,
+    )
