@@ -1,0 +1,119 @@
+"""Simulated drives through the whole pipeline: validity, continuity, accuracy (issues 4-8)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lidar2xodr.evaluation.asam_qc import QcError, run_asam_qc
+from lidar2xodr.evaluation.checks import check_continuity, check_links
+from lidar2xodr.evaluation.metrics import evaluate_maps
+from lidar2xodr.geometry import sample_plan_view
+from lidar2xodr.io.opendrive import read_opendrive
+from lidar2xodr.model import SegmentStatus
+from lidar2xodr.pipeline import export_workspace
+
+from .conftest import BuiltDrive
+
+Built = Callable[[str], BuiltDrive]
+MAP_SCENARIOS = ["gentle", "ramps", "worn_busy"]
+
+
+@pytest.mark.parametrize("name", MAP_SCENARIOS)
+def test_map_is_valid_linked_and_continuous(built: Built, name: str) -> None:
+    drive = built(name)
+    doc = read_opendrive(drive.xodr)
+    assert check_links(doc) == []
+    assert check_continuity(doc) == []
+    try:
+        issues = run_asam_qc(drive.xodr)
+    except QcError as err:
+        pytest.skip(str(err))
+    assert [i for i in issues if i.level in ("error", "warning")] == []
+
+
+@pytest.mark.parametrize("name", MAP_SCENARIOS)
+def test_export_is_byte_identical(built: Built, name: str, tmp_path: Path) -> None:
+    drive = built(name)
+    again = tmp_path / "again.xodr"
+    export_workspace(drive.workspace, again)
+    assert again.read_bytes() == drive.xodr.read_bytes()
+
+
+def test_pyxodr_reads_our_reference_lines(built: Built) -> None:
+    from pyxodr.road_objects.network import RoadNetwork
+    from shapely import LineString, Point
+
+    drive = built("gentle")
+    ours = {}
+    for road in read_opendrive(drive.xodr).roads:
+        s = np.linspace(0.0, road.length_m, int(road.length_m / 0.05) + 2)
+        x, y, _ = sample_plan_view(road.plan_view, s)
+        ours[road.id] = LineString(np.column_stack([x, y]))
+    theirs = RoadNetwork(str(drive.xodr), resolution=0.5).get_roads()
+    assert len(theirs) == len(ours)
+    for road in theirs:
+        line = ours[str(road.id)]
+        worst = max(line.distance(Point(p[0], p[1])) for p in np.asarray(road.reference_line))
+        assert worst < 1e-3, road.id
+
+
+def test_gentle_accuracy_floors(built: Built) -> None:
+    drive = built("gentle")
+    ev = evaluate_maps(read_opendrive(drive.xodr), read_opendrive(drive.truth))
+    # issue 5 floor 0.10 m for the reference line, issue 6 floors 0.15 m and 95 %
+    assert ev.rmse_m <= 0.10
+    assert drive.stats.success_rate >= 0.95
+    assert ev.coverage >= 0.90
+
+
+@pytest.mark.parametrize("name", ["gentle", "curvy"])
+def test_stripe_classes_right(built: Built, name: str) -> None:
+    drive = built(name)
+    truth = np.load(drive.sim / "ground_truth.npz")
+    kind_of = dict(zip(truth["stripe_border"].tolist(), truth["stripe_kind"].tolist(), strict=True))
+    right = total = 0
+    for segment_id in drive.workspace.segment_ids():
+        result = drive.workspace.read_result(segment_id)
+        if result is None:
+            continue
+        for stripe in result.stripes:
+            if stripe.border_index in kind_of:
+                total += 1
+                right += stripe.kind == kind_of[stripe.border_index]
+    assert total > 0
+    assert right / total >= 0.98
+
+
+def test_worn_busy_converts_its_length(built: Built) -> None:
+    drive = built("worn_busy")
+    assert drive.stats.success_rate >= 0.99
+    statuses = {r.status for r in drive.workspace.manifest().values()}
+    assert SegmentStatus.PENDING not in statuses
+
+
+def test_ramps_timesteps_match_their_true_edge(built: Built) -> None:
+    drive = built("ramps")
+    truth = np.load(drive.sim / "ground_truth.npz")
+    times = truth["gnss_time_ns"]
+    true_edge = truth["gnss_edge"].astype(str)
+    matched = np.full(len(times), "", dtype=object)
+    for segment_id in drive.workspace.segment_ids():
+        segment = drive.workspace.read_segment(segment_id)
+        for p in segment.passes:
+            matched[(times >= p.start_ns) & (times <= p.end_ns)] = segment.edge.id
+    share = np.mean(matched == true_edge)
+    assert share >= 0.995
+    # away from the junction nodes (30 m) every timestep is right
+    network = drive.workspace.network
+    frame = drive.workspace.frame
+    nodes = np.array(
+        [frame.to_xy(*network.nodes[n]) for n in network.junction_nodes]
+        + [frame.to_xy(*network.nodes[e.from_node]) for e in network.edges if e.is_link]
+    ).reshape(-1, 2)
+    ego = truth["ego_position_m"][:, :2]
+    far = np.min(np.linalg.norm(ego[:, None, :] - nodes[None], axis=2), axis=1) > 30.0
+    assert np.all(matched[far] == true_edge[far])
