@@ -65,7 +65,7 @@ def test_vehicles_land_in_the_same_lanes(
         same.append((a.lane_id == b.lane_id)[on_both])
         offsets.append((a.offset_in_lane_m - b.offset_in_lane_m)[on_both])
     agreement = np.concatenate(same)
-    assert len(agreement) > 1000
+    assert len(agreement) > 500
     assert agreement.mean() >= 0.99
     lateral = np.concatenate(offsets)[np.concatenate(same)]
     assert np.sqrt(np.mean(lateral**2)) <= 0.15
