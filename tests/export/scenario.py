@@ -3,7 +3,8 @@ drop, an exit (paper III-H test data). Everything in the map frame of ``FRAME``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -41,11 +42,48 @@ def truth_z(s: FloatArray) -> FloatArray:
     return 500.0 + 0.02 * s - 1e-5 * s**2
 
 
-def truth_xyz(s: FloatArray, t: float) -> FloatArray:
+def long_z(s: FloatArray) -> FloatArray:
+    """Gently rolling profile of the long road (+-4 m over 2 km)."""
+    return 500.0 + 4.0 * np.sin(2 * np.pi * s / 2000.0)
+
+
+@dataclass(frozen=True)
+class KnownRoad:
+    """A known road: plan view and height profile."""
+
+    plan_view: tuple[PlanGeometry, ...]
+    z: Callable[[FloatArray], FloatArray]
+
+
+def truth_xyz(s: FloatArray, t: float, road: KnownRoad | None = None) -> FloatArray:
     """Point at (s, t) with superelevation PHI (t in the rolled surface)."""
-    x, y, hdg = sample_plan_view(truth_plan_view(), s)
+    road = road or KnownRoad(truth_plan_view(), truth_z)
+    x, y, hdg = sample_plan_view(road.plan_view, s)
     h = t * np.cos(PHI)
-    return np.stack([x - np.sin(hdg) * h, y + np.cos(hdg) * h, truth_z(s) + t * np.sin(PHI)], 1)
+    return np.stack([x - np.sin(hdg) * h, y + np.cos(hdg) * h, road.z(s) + t * np.sin(PHI)], 1)
+
+
+def long_plan_view(length_m: float) -> tuple[PlanGeometry, ...]:
+    """Repeated kilometre: line 250, clothoid 150 (0 -> k), arc 200, clothoid 150 (k -> 0),
+    line 250, with k = +-1/1000 alternating per kilometre; cut at ``length_m``."""
+    out: list[PlanGeometry] = []
+    x, y, h, s = 0.0, 0.0, 0.0, 0.0
+    km = 0
+    while s < length_m:
+        k = (1 if km % 2 == 0 else -1) / 1000.0
+        for geom in (
+            Line(s, x, y, h, 250.0),
+            Spiral(s + 250.0, 0.0, 0.0, 0.0, 150.0, 0.0, k),
+            Arc(s + 400.0, 0.0, 0.0, 0.0, 200.0, k),
+            Spiral(s + 600.0, 0.0, 0.0, 0.0, 150.0, k, 0.0),
+            Line(s + 750.0, 0.0, 0.0, 0.0, 250.0),
+        ):
+            placed = replace(geom, x_m=x, y_m=y, hdg_rad=h)
+            out.append(placed)
+            x, y, h = (float(v) for v in sample_geometry(placed, np.array(placed.length_m)))
+        s += 1000.0
+        km += 1
+    return tuple(out)
 
 
 # way, index, s0, s1, lanes
@@ -82,18 +120,8 @@ def build(
 ) -> Scenario:
     """Segments and results of the known road; ``drop``: segment ids without result;
     ``shift_m``: segment id -> lateral shift of its reference line (m, left positive)."""
-    rng = np.random.default_rng(seed)
-    shift_m = shift_m or {}
-    boundary_s = np.array([e[2] for e in EDGES] + [EDGES[-1][3]])
-    centre_t = [-(e[4] - 1) * LANE_W / 2 for e in EDGES]
-    node_xyz = [
-        truth_xyz(np.array([s]), centre_t[min(k, len(EDGES) - 1)])[0]
-        for k, s in enumerate(boundary_s)
-    ]
-    nodes = {}
-    for k, p in enumerate(node_xyz):
-        lat, lon = FRAME.to_latlon(p[0], p[1])
-        nodes[_node_id(k)] = (float(lat), float(lon))
+    road = KnownRoad(truth_plan_view(), truth_z)
+    nodes = _nodes(road, EDGES)
     exit_far = truth_xyz(np.array([300.0]), -40.0)[0]
     lat, lon = FRAME.to_latlon(exit_far[0] + 50, exit_far[1] - 80)
     nodes[999] = (float(lat), float(lon))
@@ -102,11 +130,81 @@ def build(
         20: OsmWay(20, (103, 104, 105, 106, 107), {"highway": "motorway", "lanes": "3"}),
         30: OsmWay(30, (103, 999), {"highway": "motorway_link", "lanes": "1"}),
     }
+    return _assemble(
+        road,
+        EDGES,
+        nodes,
+        ways,
+        rng=np.random.default_rng(seed),
+        noise_m=noise_m,
+        drop=drop,
+        shift_m=shift_m or {},
+        exit_edge=2,
+    )
+
+
+def build_long(
+    length_m: float, *, way_length_m: float = 1000.0, segment_m: float = 100.0, seed: int = 7
+) -> Scenario:
+    """A long 3-lane motorway of repeated line / clothoid / arc kilometres (no ramps): one
+    OSM way per ``way_length_m``, one segment per ``segment_m`` (benchmarks, scaling tests)."""
+    road = KnownRoad(long_plan_view(length_m), long_z)
+    count = round(length_m / segment_m)
+    per_way = round(way_length_m / segment_m)
+    edges = tuple(
+        (10 + k // per_way, k % per_way, k * segment_m, (k + 1) * segment_m, 3)
+        for k in range(count)
+    )
+    nodes = _nodes(road, edges)
+    ways: dict[int, tuple[int, ...]] = {}
+    for k, (way, *_rest) in enumerate(edges):
+        ids = ways.get(way, (_node_id(k),))
+        ways[way] = (*ids, _node_id(k + 1))
+    osm_ways = {w: OsmWay(w, ids, {"highway": "motorway", "lanes": "3"}) for w, ids in ways.items()}
+    return _assemble(
+        road,
+        edges,
+        nodes,
+        osm_ways,
+        rng=np.random.default_rng(seed),
+        noise_m=0.003,
+        drop=(),
+        shift_m={},
+        exit_edge=-1,
+    )
+
+
+def _nodes(
+    road: KnownRoad, edges: tuple[tuple[int, int, float, float, int], ...]
+) -> dict[int, tuple[float, float]]:
+    """OSM nodes on the carriageway centre at every edge boundary."""
+    boundary_s = np.array([e[2] for e in edges] + [edges[-1][3]])
+    centre_t = [-(e[4] - 1) * LANE_W / 2 for e in edges]
+    nodes = {}
+    for k, s in enumerate(boundary_s):
+        p = truth_xyz(np.array([s]), centre_t[min(k, len(edges) - 1)], road)[0]
+        lat, lon = FRAME.to_latlon(p[0], p[1])
+        nodes[_node_id(k)] = (float(lat), float(lon))
+    return nodes
+
+
+def _assemble(
+    road: KnownRoad,
+    edge_specs: tuple[tuple[int, int, float, float, int], ...],
+    nodes: dict[int, tuple[float, float]],
+    ways: dict[int, OsmWay],
+    *,
+    rng: np.random.Generator,
+    noise_m: float,
+    drop: tuple[str, ...],
+    shift_m: dict[str, float],
+    exit_edge: int,
+) -> Scenario:
     segments: list[Segment] = []
     results: list[SegmentResult] = []
     truth: dict[str, FloatArray] = {}
     edges = []
-    for k, (way, index, s0, s1, lanes) in enumerate(EDGES):
+    for k, (way, index, s0, s1, lanes) in enumerate(edge_specs):
         a, b = nodes[_node_id(k)], nodes[_node_id(k + 1)]
         edge = OsmEdge(
             way,
@@ -123,10 +221,10 @@ def build(
             False,
             False,
             "DE",
-            connects_exit=(k == 2),
+            connects_exit=(k == exit_edge),
         )
         edges.append(edge)
-        origin_p = truth_xyz(np.array([s0]), 0.0)[0]
+        origin_p = truth_xyz(np.array([s0]), 0.0, road)[0]
         seg = Segment(
             edge.id,
             edge,
@@ -137,12 +235,12 @@ def build(
         )
         segments.append(seg)
         s = np.arange(s0 + 0.3, s1 - 0.35, 0.5)
-        ref = truth_xyz(s, shift_m.get(seg.id, 0.0))
-        truth[seg.id] = truth_xyz(s, 0.0)
+        ref = truth_xyz(s, shift_m.get(seg.id, 0.0), road)
+        truth[seg.id] = truth_xyz(s, 0.0, road)
         ref = ref + rng.normal(0.0, noise_m, ref.shape) * np.array([1, 1, 0.3])
         sb = np.arange(s0 + 0.2, s1 - 0.2, 1.0)
         borders = {
-            i: truth_xyz(sb, LANE_W / 2 - i * LANE_W) + rng.normal(0.0, noise_m, (len(sb), 3))
+            i: truth_xyz(sb, LANE_W / 2 - i * LANE_W, road) + rng.normal(0.0, noise_m, (len(sb), 3))
             for i in range(lanes + 1)
         }
         stripes = tuple(

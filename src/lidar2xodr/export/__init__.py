@@ -162,9 +162,11 @@ def _chain_points(chain: Chain, end_weight: float) -> tuple[FloatArray, FloatArr
     (plus the last point): the successor's first point is shared, not repeated."""
     parts = [chain.pieces[0].points_m]
     bounds = [0]
+    count = len(parts[0])
     for piece in chain.pieces[1:]:
-        bounds.append(sum(len(p) for p in parts) - 1)
+        bounds.append(count - 1)
         parts.append(piece.points_m[1:])
+        count += len(parts[-1])
     points = np.vstack(parts)
     bounds.append(len(points) - 1)
     weights = np.ones(len(points))
@@ -304,7 +306,8 @@ def _road(
     superelevation: tuple[Cubic, ...],
     layout: ChainLayout,
 ) -> Road:
-    geoms = [g for g in plan.geometries if span.start_m - 1e-6 <= g.s_m < span.end_m - 1e-6]
+    first, stop = np.searchsorted(plan.knot_s_m[:-1], [span.start_m - 1e-6, span.end_m - 1e-6])
+    geoms = plan.geometries[int(first) : int(stop)]
     plan_view = []
     s = 0.0
     for g in geoms:

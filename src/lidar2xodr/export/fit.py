@@ -14,7 +14,16 @@ point, get ``end_weight``; paper III-H after Eisemann et al.). Each spline piece
   (numerically integrated), which is the declared ``length``;
 - piece lengths are adaptive: start at ``max_piece_m``, split where the (noise-averaged)
   lateral residual exceeds ``tolerance_m``, then merge back every knot whose removal keeps
-  every piece within tolerance. Forced knots (road ends, junction cuts) are never removed.
+  the pieces around it within tolerance. Forced knots (road ends, junction cuts) are never
+  removed.
+
+Cost is linear in the number of points N and knots K. A Hermite basis function touches two
+neighbouring knots, so with the unknowns ordered (value_0, slope_0, value_1, slope_1, ...) the
+normal equations are a symmetric positive definite band matrix (half bandwidth
+``_BAND``), solved by banded Cholesky (``scipy.linalg.solveh_banded``) in O(N + K). Removing a
+knot is tried on a window of the three pieces around it, with the window's outer knots held
+(value and slope), so each trial costs O(points of the window); arc lengths of all pieces come
+from one vectorised Gauss-Legendre evaluation.
 
 Elevation and superelevation are cubic Hermite least-squares fits (no weighting, paper
 III-H) with knots at the segment joints: one cubic per segment, C1 at every joint.
@@ -24,24 +33,31 @@ from __future__ import annotations
 
 import itertools
 import logging
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.linalg import solveh_banded
 from scipy.spatial import cKDTree
 
 from lidar2xodr.errors import SegmentError
-from lidar2xodr.geometry import paramPoly3_arc_length, sample_plan_view
-from lidar2xodr.io.opendrive import Cubic, ParamPoly3
-from lidar2xodr.model import FloatArray
+from lidar2xodr.geometry import paramPoly3_arc_length, sample_geometry
+from lidar2xodr.io.opendrive import Cubic, ParamPoly3, PlanGeometry
+from lidar2xodr.model import FloatArray, IntArray
 
 log = logging.getLogger(__name__)
 
-_DENSE_STEP_M = 0.25  # sampling step of the fitted curve for arc length tables and projection
-_REGULARISATION = 1e-9  # ties slopes of empty pieces to their neighbours (never active on data)
+_DENSE_STEP_M = 0.25  # sampling step of the plan view for projecting map points
+_BAND = 5  # half bandwidth of the normal equations (curvature-jump rows span 3 knots)
+_SMOOTHING_ROW = 1e-6  # row weight of the curvature-jump rows: keeps the system definite
+_ARC_PANELS = 16  # Gauss-Legendre panels per piece for arc lengths (17 checked points)
+_ARC_MARGIN = 0.9  # share of arc_tolerance_m allowed at the checked points (max in between)
+_GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(10)
 _MAX_ROUNDS = 40
+_SETTLE_ROUNDS = 3  # fit / re-parametrise rounds of the first fit
 _COEFF_EQUAL = 1e-9
+_PROFILE_ROW = 1e-6  # weak pulls that keep profile intervals without data determined
 
 
 @dataclass(frozen=True, slots=True)
@@ -78,48 +94,134 @@ class _Spline:
     forced: NDArray[np.bool_]
 
 
+@dataclass(frozen=True, slots=True)
+class _Tolerances:
+    tol_m: float  # averaged lateral residual
+    window_m: float  # averaging window of the residual
+    arc_m: float  # |arc length(p) - p| per piece
+    min_piece_m: float
+    max_piece_m: float
+
+    @property
+    def arc_check_m(self) -> float:
+        return self.arc_m * _ARC_MARGIN
+
+
 # --------------------------------------------------------------------------- Hermite basics
-def _hermite_rows(knots: FloatArray, q: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Design matrices (N, K+1) for knot values and knot slopes at parameters ``q``."""
+def _locate(knots: FloatArray, q: FloatArray) -> tuple[IntArray, FloatArray, FloatArray]:
+    """Piece index, piece length h and local t in [0, 1] of parameters ``q``."""
     k = np.clip(np.searchsorted(knots, q, side="right") - 1, 0, len(knots) - 2)
     h = knots[k + 1] - knots[k]
-    t = (q - knots[k]) / h
+    return k, h, (q - knots[k]) / h
+
+
+def _basis(knots: FloatArray, q: FloatArray) -> tuple[IntArray, FloatArray]:
+    """Piece index and (N, 4) Hermite weights of (value_k, slope_k, value_k+1, slope_k+1)."""
+    k, h, t = _locate(knots, q)
     t2, t3 = t * t, t * t * t
-    rows = np.arange(len(q))
-    a_val = np.zeros((len(q), len(knots)))
-    a_slope = np.zeros((len(q), len(knots)))
-    a_val[rows, k] = 2 * t3 - 3 * t2 + 1
-    a_val[rows, k + 1] = -2 * t3 + 3 * t2
-    a_slope[rows, k] = (t3 - 2 * t2 + t) * h
-    a_slope[rows, k + 1] = (t3 - t2) * h
-    return a_val, a_slope
+    b = np.stack([2 * t3 - 3 * t2 + 1, (t3 - 2 * t2 + t) * h, -2 * t3 + 3 * t2, (t3 - t2) * h], 1)
+    return k, b
+
+
+# --------------------------------------------------------------------------- banded solver
+@dataclass(slots=True)
+class _Normal:
+    """Normal equations A x = rhs; A in upper banded storage ``band`` (_BAND + 1, M)."""
+
+    band: FloatArray
+    rhs: FloatArray
+
+    @classmethod
+    def empty(cls, unknowns: int, dims: int) -> _Normal:
+        return cls(np.zeros((_BAND + 1, unknowns)), np.zeros((unknowns, dims)))
+
+    def add_rows(
+        self,
+        start: IntArray,
+        coef: FloatArray,
+        weight: FloatArray,
+        target: FloatArray | None = None,
+    ) -> None:
+        """Add rows r_i (``coef`` (M, L) on unknowns start_i .. start_i + L - 1) with weights
+        w_i: A += sum w_i r_i r_i^T; rhs += sum r_i target_i (``target`` (M, D) = w_i d_i)."""
+        size = self.band.shape[1]
+        width = coef.shape[1]
+        for a in range(width):
+            for b in range(a, width):
+                self.band[_BAND - (b - a)] += np.bincount(
+                    start + b, weights=weight * coef[:, a] * coef[:, b], minlength=size
+                )
+            if target is not None:
+                for d in range(self.rhs.shape[1]):
+                    self.rhs[:, d] += np.bincount(
+                        start + a, weights=coef[:, a] * target[:, d], minlength=size
+                    )
+
+    def solve(self, fixed: Mapping[int, FloatArray]) -> FloatArray:
+        """Solution with the unknowns in ``fixed`` (index -> (D,) value) held exactly."""
+        band, rhs = self.band.copy(), self.rhs.copy()
+        size = band.shape[1]
+        for j, value in fixed.items():
+            for off in range(1, _BAND + 1):
+                if j - off >= 0:  # A[j - off, j]
+                    rhs[j - off] -= band[_BAND - off, j] * value
+                    band[_BAND - off, j] = 0.0
+                if j + off < size:  # A[j, j + off]
+                    rhs[j + off] -= band[_BAND - off, j + off] * value
+                    band[_BAND - off, j + off] = 0.0
+            band[_BAND, j] = 1.0
+            rhs[j] = value
+        out = solveh_banded(band, rhs, lower=False, check_finite=False)
+        for j, value in fixed.items():
+            out[j] = value
+        return np.asarray(out, dtype=np.float64)
+
+
+def _curvature_jump_rows(knots: FloatArray) -> tuple[IntArray, FloatArray]:
+    """Rows (h_l h_r) * (x''(i+) - x''(i-)) at interior knots i, on 6 unknowns from 2(i-1).
+
+    Weighted by ``_SMOOTHING_ROW``, they tie pieces without enough data to their neighbours
+    (the jump of a fitted road is < 1e-3 /m, so their pull on data is < 1e-9 m).
+    """
+    if len(knots) < 3:
+        return np.zeros(0, dtype=np.int64), np.zeros((0, 6))
+    hl, hr = np.diff(knots)[:-1], np.diff(knots)[1:]
+    zero = np.zeros_like(hl)
+    left = np.stack([6 / hl**2, 2 / hl, -6 / hl**2, 4 / hl, zero, zero], 1)
+    right = np.stack([zero, zero, -6 / hr**2, -4 / hr, 6 / hr**2, -2 / hr], 1)
+    coef = (right - left) * (hl * hr)[:, None]
+    start = 2 * np.arange(len(hl), dtype=np.int64)
+    return start, coef
 
 
 def _hermite_fit(
-    knots: FloatArray, q: FloatArray, data: FloatArray, weights: FloatArray
+    knots: FloatArray,
+    q: FloatArray,
+    data: FloatArray,
+    weights: FloatArray,
+    fixed: Mapping[int, tuple[FloatArray, FloatArray]] | None = None,
 ) -> tuple[FloatArray, FloatArray]:
-    """Weighted least squares for knot values and slopes; ``data`` (N, D)."""
-    a_val, a_slope = _hermite_rows(knots, q)
-    design = np.hstack([a_val, a_slope]) * np.sqrt(weights)[:, None]
-    rhs = data * np.sqrt(weights)[:, None]
-    # weak second-difference penalty on the slopes keeps pieces without data determined
+    """Weighted least squares for knot values and slopes; ``data`` (N, D).
+
+    ``fixed``: knot index -> (value, slope) held exactly (window fits of the merge step).
+    """
     n = len(knots)
-    reg = np.zeros((max(n - 2, 0), 2 * n))
-    for i in range(n - 2):
-        reg[i, n + i : n + i + 3] = (1.0, -2.0, 1.0)
-    design = np.vstack([design, reg * _REGULARISATION])
-    rhs = np.vstack([rhs, np.zeros((reg.shape[0], data.shape[1]))])
-    solution, *_ = np.linalg.lstsq(design, rhs, rcond=None)
-    out = np.asarray(solution, dtype=np.float64)
-    return out[:n], out[n:]
+    normal = _Normal.empty(2 * n, data.shape[1])
+    k, b = _basis(knots, q)
+    normal.add_rows(2 * k, b, weights, data * weights[:, None])
+    start, coef = _curvature_jump_rows(knots)
+    normal.add_rows(start, coef, np.full(len(start), _SMOOTHING_ROW**2))
+    held: dict[int, FloatArray] = {}
+    for i, (value, slope) in (fixed or {}).items():
+        held[2 * i], held[2 * i + 1] = value, slope
+    out = normal.solve(held)
+    return out[0::2], out[1::2]
 
 
 def _hermite_eval(spline: _Spline, q: FloatArray, derivative: int = 0) -> FloatArray:
     """Value (0) or first derivative (1) of the spline at ``q`` -> (N, D)."""
-    knots = spline.knots
-    k = np.clip(np.searchsorted(knots, q, side="right") - 1, 0, len(knots) - 2)
-    h = (knots[k + 1] - knots[k])[:, None]
-    t = ((q - knots[k]) / h[:, 0])[:, None]
+    k, h1, t1 = _locate(spline.knots, q)
+    h, t = h1[:, None], t1[:, None]
     p0, p1 = spline.values[k], spline.values[k + 1]
     m0, m1 = spline.slopes[k] * h, spline.slopes[k + 1] * h
     if derivative == 0:
@@ -138,12 +240,44 @@ def _hermite_eval(spline: _Spline, q: FloatArray, derivative: int = 0) -> FloatA
     )
 
 
-def _piece_monomials(spline: _Spline, k: int) -> FloatArray:
-    """(4, D) monomial coefficients in t in [0, 1] of piece ``k``."""
-    h = spline.knots[k + 1] - spline.knots[k]
-    p0, p1 = spline.values[k], spline.values[k + 1]
-    m0, m1 = spline.slopes[k] * h, spline.slopes[k + 1] * h
-    return np.stack([p0, m0, -3 * p0 - 2 * m0 + 3 * p1 - m1, 2 * p0 + m0 - 2 * p1 + m1])
+def _monomials(spline: _Spline) -> FloatArray:
+    """(K, 4, D) monomial coefficients in t in [0, 1] of every piece."""
+    h = np.diff(spline.knots)[:, None]
+    p0, p1 = spline.values[:-1], spline.values[1:]
+    m0, m1 = spline.slopes[:-1] * h, spline.slopes[1:] * h
+    return np.stack([p0, m0, -3 * p0 - 2 * m0 + 3 * p1 - m1, 2 * p0 + m0 - 2 * p1 + m1], 1)
+
+
+def _speed(mono: FloatArray, t: FloatArray) -> FloatArray:
+    """|dx/dt| of pieces ``mono`` (M, 4, D) at t (M, T) -> (M, T)."""
+    d1, d2, d3 = mono[:, 1, None, :], 2 * mono[:, 2, None, :], 3 * mono[:, 3, None, :]
+    tt = t[..., None]
+    return np.asarray(np.linalg.norm(d1 + tt * (d2 + tt * d3), axis=-1))
+
+
+def _piece_arcs(spline: _Spline) -> FloatArray:
+    """(K, _ARC_PANELS + 1) arc length of each piece from its start to t = j / _ARC_PANELS."""
+    mono = _monomials(spline)
+    edges = np.linspace(0.0, 1.0, _ARC_PANELS + 1)
+    half = 0.5 / _ARC_PANELS
+    nodes = ((edges[:-1] + half)[:, None] + half * _GL_NODES).ravel()
+    speed = _speed(mono, np.broadcast_to(nodes, (len(mono), len(nodes))))
+    panels = speed.reshape(len(mono), _ARC_PANELS, len(_GL_NODES)) @ _GL_WEIGHTS * half
+    return np.concatenate([np.zeros((len(mono), 1)), np.cumsum(panels, axis=1)], axis=1)
+
+
+def _arc_deviation(arcs: FloatArray) -> FloatArray:
+    """(K,) max |arc length(p) - p| per piece, p = t * length (pieces from _piece_arcs)."""
+    t = np.linspace(0.0, 1.0, arcs.shape[1])
+    return np.asarray(np.abs(arcs - t * arcs[:, -1:]).max(axis=1))
+
+
+def _arc_at(spline: _Spline, q: FloatArray, knot_arc: FloatArray) -> FloatArray:
+    """Arc length of the spline from its start to ``q`` (``knot_arc``: (K+1,) at knots)."""
+    k, _, t = _locate(spline.knots, q)
+    mono = _monomials(spline)[k]
+    nodes = t[:, None] * (1 + _GL_NODES) / 2
+    return np.asarray(knot_arc[k] + _speed(mono, nodes) @ _GL_WEIGHTS * t / 2)
 
 
 # --------------------------------------------------------------------------- plan view
@@ -164,35 +298,27 @@ def fit_plan_view(
     ``forced_index``: point indices where a knot must sit (road boundaries, junction cuts).
     ``tolerance_m``: allowed lateral residual, averaged over ``residual_window_m`` so that
     measurement noise does not split pieces (systematic misfit does).
+
+    Recipe: knots every <= ``max_piece_m`` between the forced ones; fit and re-parametrise
+    by arc length; split bad pieces until they fit; merge knots back where a local refit of
+    the three pieces around a knot stays within tolerance; refit globally and split again
+    wherever the global refit misses (rare).
     """
     xy = np.asarray(points_m, dtype=np.float64)[:, :2]
     w = np.asarray(weights, dtype=np.float64)
     if len(xy) < 4:
         raise SegmentError(f"reference line with {len(xy)} points: cannot fit a plan view")
+    tols = _Tolerances(tolerance_m, residual_window_m, arc_tolerance_m, min_piece_m, max_piece_m)
     q = _chord_parameter(xy)
     forced_q = np.unique(np.concatenate([[q[0], q[-1]], q[np.asarray(forced_index, int)]]))
     knots, forced = _initial_knots(forced_q, max_piece_m)
-    spline = _reparametrised_fit(knots, forced, q, xy, w, rounds=3)
-    for _ in range(_MAX_ROUNDS):
-        bad = _bad_pieces(spline, xy, tolerance_m, residual_window_m, arc_tolerance_m)
-        split = [k for k in bad if spline.knots[k + 1] - spline.knots[k] >= 2 * min_piece_m]
-        if not split:
-            break
-        mids = (spline.knots[np.array(split)] + spline.knots[np.array(split) + 1]) / 2
-        knots = np.concatenate([spline.knots, mids])
-        mask = np.concatenate([spline.forced, np.zeros(len(mids), dtype=bool)])
-        order = np.argsort(knots, kind="stable")
-        spline = _refit(spline, knots[order], mask[order], xy, w)
-    spline = _merge_knots(
-        spline,
-        xy,
-        w,
-        tol_m=tolerance_m,
-        window_m=residual_window_m,
-        arc_tol_m=arc_tolerance_m,
-        max_piece_m=max_piece_m,
-    )
-    return _to_plan_fit(spline, xy)
+    spline = _Spline(knots, *_hermite_fit(knots, q, xy, w), forced)
+    spline, q = _settle(spline, q, xy, w, rounds=_SETTLE_ROUNDS)
+    spline, q = _split_until_fit(spline, q, xy, w, tols)
+    spline, q = _merge_knots(spline, q, xy, w, tols)
+    spline, q = _settle(spline, q, xy, w, rounds=1)
+    spline, q = _split_until_fit(spline, q, xy, w, tols)
+    return _to_plan_fit(spline, q, xy)
 
 
 def _chord_parameter(xy: FloatArray) -> FloatArray:
@@ -236,77 +362,71 @@ def _project(spline: _Spline, xy: FloatArray, q0: FloatArray) -> _Projection:
     return _Projection(q, lateral, np.hypot(diff[:, 0], diff[:, 1]))
 
 
-def _arc_table(spline: _Spline) -> tuple[FloatArray, FloatArray]:
-    """Dense (q, arc length from the start) of the spline."""
-    parts = []
-    for a, b in zip(spline.knots[:-1], spline.knots[1:], strict=True):
-        count = max(2, int(np.ceil((b - a) / _DENSE_STEP_M)))
-        parts.append(np.linspace(a, b, count + 1)[:-1])
-    q = np.concatenate([*parts, spline.knots[-1:]])
-    pts = _hermite_eval(spline, q)
-    return q, _chord_parameter(pts)
-
-
-def _reparametrised_fit(
-    knots: FloatArray,
-    forced: NDArray[np.bool_],
-    q: FloatArray,
-    xy: FloatArray,
-    w: FloatArray,
-    *,
-    rounds: int,
-) -> _Spline:
-    """Fit, then re-parametrise points and knots by the fitted arc length, ``rounds`` times."""
-    values, slopes = _hermite_fit(knots, q, xy, w)
-    spline = _Spline(knots, values, slopes, forced)
-    for _ in range(rounds):
-        proj = _project(spline, xy, q)
-        table_q, table_s = _arc_table(spline)
-        q = np.interp(proj.q, table_q, table_s)
-        knots = np.interp(spline.knots, table_q, table_s)
-        q[0], q[-1] = knots[0], knots[-1]
-        values, slopes = _hermite_fit(knots, q, xy, w)
-        spline = _Spline(knots, values, slopes, forced)
-    return spline
+def _knot_arc(spline: _Spline) -> FloatArray:
+    """(K+1,) arc length of the spline from its start to each knot."""
+    return np.concatenate([[0.0], np.cumsum(_piece_arcs(spline)[:, -1])])
 
 
 def _refit(
     spline: _Spline,
+    q: FloatArray,
+    *,
     knots: FloatArray,
     forced: NDArray[np.bool_],
     xy: FloatArray,
     w: FloatArray,
-) -> _Spline:
-    """Refit on new knots, re-using the current arc-length parameter of the points."""
-    proj = _project(spline, xy, _point_q(spline, xy))
-    table_q, table_s = _arc_table(spline)
-    q = np.interp(proj.q, table_q, table_s)
-    new_knots = np.interp(knots, table_q, table_s)
-    q[0], q[-1] = new_knots[0], new_knots[-1]
-    return _reparametrised_fit(new_knots, forced, q, xy, w, rounds=1)
+) -> tuple[_Spline, FloatArray]:
+    """Refit on ``knots`` (current parameter) after re-parametrising points and knots by the
+    arc length of the current spline. ``q``: initial foot parameters on ``spline``.
+    Returns the new spline and the data parameters it was fitted with."""
+    proj = _project(spline, xy, q)
+    knot_arc = _knot_arc(spline)
+    new_q = _arc_at(spline, proj.q, knot_arc)
+    new_knots = _arc_at(spline, knots, knot_arc)
+    new_knots[0], new_knots[-1] = knot_arc[0], knot_arc[-1]
+    new_q[0], new_q[-1] = new_knots[0], new_knots[-1]
+    values, slopes = _hermite_fit(new_knots, new_q, xy, w)
+    return _Spline(new_knots, values, slopes, forced), new_q
 
 
-def _point_q(spline: _Spline, xy: FloatArray) -> FloatArray:
-    """Initial foot parameters: the nearest dense sample."""
-    table_q, _ = _arc_table(spline)
-    dense = _hermite_eval(spline, table_q)
-    _, idx = cKDTree(dense).query(xy)
-    return np.asarray(table_q[idx], dtype=np.float64)
+def _settle(
+    spline: _Spline, q: FloatArray, xy: FloatArray, w: FloatArray, *, rounds: int
+) -> tuple[_Spline, FloatArray]:
+    """Re-parametrise by arc length and refit on the same knots, ``rounds`` times."""
+    for _ in range(rounds):
+        spline, q = _refit(spline, q, knots=spline.knots, forced=spline.forced, xy=xy, w=w)
+    return spline, q
 
 
-def _bad_pieces(
-    spline: _Spline, xy: FloatArray, tol_m: float, window_m: float, arc_tol_m: float
-) -> list[int]:
-    """Pieces whose averaged lateral residual exceeds ``tol_m`` or whose p is not arc length."""
-    proj = _project(spline, xy, _point_q(spline, xy))
-    smooth = _moving_mean(proj.q, proj.lateral_m, window_m)
-    piece = np.clip(np.searchsorted(spline.knots, proj.q, side="right") - 1, 0, None)
-    piece = np.minimum(piece, len(spline.knots) - 2)
+def _split_until_fit(
+    spline: _Spline, q: FloatArray, xy: FloatArray, w: FloatArray, tols: _Tolerances
+) -> tuple[_Spline, FloatArray]:
+    """Halve every bad piece (longer than 2 ``min_piece_m``) and refit, until none is left."""
+    for _ in range(_MAX_ROUNDS):
+        proj = _project(spline, xy, q)
+        q = proj.q
+        bad = _bad_pieces(spline, proj, tols)
+        split = bad[np.diff(spline.knots)[bad] >= 2 * tols.min_piece_m]
+        if not len(split):
+            break
+        mids = (spline.knots[split] + spline.knots[split + 1]) / 2
+        knots = np.concatenate([spline.knots, mids])
+        mask = np.concatenate([spline.forced, np.zeros(len(mids), dtype=bool)])
+        order = np.argsort(knots, kind="stable")
+        spline, q = _refit(spline, q, knots=knots[order], forced=mask[order], xy=xy, w=w)
+        spline, q = _settle(spline, q, xy, w, rounds=1)
+    return spline, q
+
+
+def _bad_pieces(spline: _Spline, proj: _Projection, tols: _Tolerances) -> IntArray:
+    """Pieces whose averaged lateral residual exceeds the tolerance or whose p is not the
+    arc length to ``tols.arc_m``, ascending."""
+    smooth = _moving_mean(proj.q, proj.lateral_m, tols.window_m)
+    piece, _, _ = _locate(spline.knots, proj.q)
     worst = np.zeros(len(spline.knots) - 1)
     np.maximum.at(worst, piece, np.abs(smooth))
-    bad = {int(k) for k in np.flatnonzero(worst > tol_m)}
-    bad |= {k for k in range(len(spline.knots) - 1) if _arc_deviation(spline, k) > arc_tol_m}
-    return sorted(bad)
+    bad = (worst > tols.tol_m) | (_arc_deviation(_piece_arcs(spline)) > tols.arc_check_m)
+    return np.flatnonzero(bad)
 
 
 def _moving_mean(q: FloatArray, values: FloatArray, window_m: float) -> FloatArray:
@@ -321,86 +441,179 @@ def _moving_mean(q: FloatArray, values: FloatArray, window_m: float) -> FloatArr
     return out
 
 
-def _piece_uv(spline: _Spline, k: int) -> tuple[float, ...]:
-    """Local (u, v) coefficients in t of piece k, its start heading and true arc length."""
-    mono = _piece_monomials(spline, k)
-    hdg = float(np.arctan2(mono[1, 1], mono[1, 0]))
-    cos, sin = np.cos(hdg), np.sin(hdg)
-    u = mono[:, 0] * cos + mono[:, 1] * sin
-    v = -mono[:, 0] * sin + mono[:, 1] * cos
-    ut = (0.0, float(u[1]), float(u[2]), float(u[3]))
-    vt = (0.0, 0.0, float(v[2]), float(v[3]))
-    length = paramPoly3_arc_length(ut, vt, 1.0)
-    return (*ut[1:], *vt[2:], hdg, length)
+# --------------------------------------------------------------------------- local merges
+@dataclass(frozen=True, slots=True)
+class _Points:
+    """Points sorted by foot parameter for window look-ups; ``q`` and ``lateral_m`` are
+    updated in place when a merge is accepted."""
+
+    order: IntArray
+    q: FloatArray
+    lateral_m: FloatArray
+    xy: FloatArray
+    w: FloatArray
+
+    def span(self, a: float, b: float) -> slice:
+        lo = int(np.searchsorted(self.q, a, side="left"))
+        return slice(lo, int(np.searchsorted(self.q, b, side="right")))
 
 
-def _to_param_poly3(spline: _Spline, k: int, s_m: float) -> ParamPoly3:
-    """Piece k as a paramPoly3, p = t * length (pRange arcLength)."""
-    u1, u2, u3, v2, v3, hdg, length = _piece_uv(spline, k)
-    x0, y0 = spline.values[k]
-    return ParamPoly3(
-        s_m=s_m,
-        x_m=float(x0),
-        y_m=float(y0),
-        hdg_rad=hdg,
-        length_m=length,
-        u=(0.0, u1 / length, u2 / length**2, u3 / length**3),
-        v=(0.0, 0.0, v2 / length**2, v3 / length**3),
-    )
+@dataclass(frozen=True, slots=True)
+class _Trial:
+    """An accepted knot removal: new values/slopes of the window's free knots, new feet."""
 
-
-def _arc_deviation(spline: _Spline, k: int) -> float:
-    """max |arc length(p) - p| over piece k after scaling p to the true length (m)."""
-    geom = _to_param_poly3(spline, k, 0.0)
-    p = np.linspace(0.0, geom.length_m, 9)
-    arc = np.array([paramPoly3_arc_length(geom.u, geom.v, float(pk)) for pk in p])
-    return float(np.max(np.abs(arc - p)))
+    free: tuple[int, ...]  # knot indices (before the removal)
+    values: FloatArray
+    slopes: FloatArray
+    points: slice
+    q: FloatArray
+    lateral_m: FloatArray
 
 
 def _merge_knots(
-    spline: _Spline,
-    xy: FloatArray,
-    w: FloatArray,
-    *,
-    tol_m: float,
-    window_m: float,
-    arc_tol_m: float,
-    max_piece_m: float,
-) -> _Spline:
-    """Remove every free knot whose removal keeps all pieces within tolerance."""
+    spline: _Spline, q: FloatArray, xy: FloatArray, w: FloatArray, tols: _Tolerances
+) -> tuple[_Spline, FloatArray]:
+    """Remove, left to right, every free knot whose removal keeps its neighbourhood within
+    tolerance (a local refit of the window of pieces around it, see :func:`_try_removal`)."""
+    proj = _project(spline, xy, q)
+    order = np.argsort(proj.q, kind="stable")
+    pts = _Points(order, proj.q[order], proj.lateral_m[order], xy[order], w[order])
+    knots = spline.knots.tolist()
+    values = list(spline.values)
+    slopes = list(spline.slopes)
+    forced = spline.forced.tolist()
     k = 1
-    while k < len(spline.knots) - 1:
-        span = spline.knots[k + 1] - spline.knots[k - 1]
-        if spline.forced[k] or span > max_piece_m:
+    while k < len(knots) - 1:
+        if forced[k] or knots[k + 1] - knots[k - 1] > tols.max_piece_m:
             k += 1
             continue
-        trial = _refit(spline, np.delete(spline.knots, k), np.delete(spline.forced, k), xy, w)
-        if _bad_pieces(trial, xy, tol_m, window_m, arc_tol_m):
+        trial = _try_removal(k, knots=knots, values=values, slopes=slopes, pts=pts, tols=tols)
+        if trial is None:
             k += 1
-        else:
-            spline = trial
-    return spline
-
-
-def _to_plan_fit(spline: _Spline, xy: FloatArray) -> PlanFit:
-    geometries: list[ParamPoly3] = []
-    s = 0.0
-    scale = np.empty(len(spline.knots) - 1)
-    for k in range(len(spline.knots) - 1):
-        geom = _to_param_poly3(spline, k, s)
-        geometries.append(geom)
-        scale[k] = geom.length_m / (spline.knots[k + 1] - spline.knots[k])
-        s += geom.length_m
-    knot_s = np.concatenate([[0.0], np.cumsum([g.length_m for g in geometries])])
-    proj = _project(spline, xy, _point_q(spline, xy))
-    piece = np.minimum(
-        np.clip(np.searchsorted(spline.knots, proj.q, side="right") - 1, 0, None),
-        len(geometries) - 1,
+            continue
+        for i, value, slope in zip(trial.free, trial.values, trial.slopes, strict=True):
+            values[i], slopes[i] = value, slope
+        pts.q[trial.points] = trial.q
+        pts.lateral_m[trial.points] = trial.lateral_m
+        for seq in (knots, values, slopes, forced):
+            del seq[k]
+    merged = _Spline(
+        np.asarray(knots), np.asarray(values), np.asarray(slopes), np.asarray(forced, dtype=bool)
     )
-    point_s = knot_s[piece] + (proj.q - spline.knots[piece]) * scale[piece]
-    x, y, _ = sample_plan_view(geometries, point_s)
+    out_q = np.empty_like(q)
+    out_q[order] = pts.q
+    log.debug("merge: %d -> %d pieces", len(spline.knots) - 1, len(knots) - 1)
+    return merged, out_q
+
+
+def _try_removal(
+    k: int,
+    *,
+    knots: list[float],
+    values: list[FloatArray],
+    slopes: list[FloatArray],
+    pts: _Points,
+    tols: _Tolerances,
+) -> _Trial | None:
+    """Refit the pieces from knot k-2 to k+2 without knot k, the outer knots held (value and
+    slope, so C1 with the rest of the chain is kept); accept if the averaged residual of the
+    points within ``window_m`` of the window and the arc-length check of its pieces pass."""
+    last = len(knots) - 1
+    lo, hi = max(k - 2, 0), min(k + 2, last)
+    idx = [i for i in range(lo, hi + 1) if i != k]
+    local_knots = np.asarray([knots[i] for i in idx])
+    held = {}
+    if lo > 0:
+        held[0] = (values[lo], slopes[lo])
+    if hi < last:
+        held[len(idx) - 1] = (values[hi], slopes[hi])
+    inside = pts.span(knots[lo], knots[hi])
+    vals, slps = _hermite_fit(local_knots, pts.q[inside], pts.xy[inside], pts.w[inside], fixed=held)
+    local = _Spline(local_knots, vals, slps, np.zeros(len(idx), dtype=bool))
+    if np.any(_arc_deviation(_piece_arcs(local)) > tols.arc_check_m):
+        return None
+    proj = _project(local, pts.xy[inside], pts.q[inside])
+    near = pts.span(knots[lo] - tols.window_m, knots[hi] + tols.window_m)
+    q_near, lat_near = pts.q[near].copy(), pts.lateral_m[near].copy()
+    part = slice(inside.start - near.start, inside.stop - near.start)
+    q_near[part], lat_near[part] = proj.q, proj.lateral_m
+    smooth = _moving_mean(q_near, lat_near, tols.window_m)
+    checked = (q_near >= knots[lo] - tols.window_m / 2) & (q_near <= knots[hi] + tols.window_m / 2)
+    if np.any(np.abs(smooth[checked]) > tols.tol_m):
+        return None
+    free = [j for j in range(len(idx)) if j not in held]
+    return _Trial(
+        tuple(idx[j] for j in free), vals[free], slps[free], inside, proj.q, proj.lateral_m
+    )
+
+
+# --------------------------------------------------------------------------- paramPoly3
+def _piece_uv(mono: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Start heading (K,), local u and v coefficients in t (K, 4) of pieces ``mono``."""
+    hdg = np.arctan2(mono[:, 1, 1], mono[:, 1, 0])
+    cos, sin = np.cos(hdg)[:, None], np.sin(hdg)[:, None]
+    u = mono[:, :, 0] * cos + mono[:, :, 1] * sin
+    v = -mono[:, :, 0] * sin + mono[:, :, 1] * cos
+    u[:, 0] = 0.0
+    v[:, :2] = 0.0
+    return hdg, u, v
+
+
+def _to_param_poly3s(spline: _Spline) -> list[ParamPoly3]:
+    """Pieces as paramPoly3s (chain s), p = t * length (pRange arcLength); ``length`` the
+    true arc length as :func:`lidar2xodr.geometry.paramPoly3_arc_length` integrates it."""
+    mono = _monomials(spline)
+    hdg, u, v = _piece_uv(mono)
+    out: list[ParamPoly3] = []
+    s = 0.0
+    for k in range(len(mono)):
+        ut = (0.0, float(u[k, 1]), float(u[k, 2]), float(u[k, 3]))
+        vt = (0.0, 0.0, float(v[k, 2]), float(v[k, 3]))
+        length = paramPoly3_arc_length(ut, vt, 1.0)
+        out.append(
+            ParamPoly3(
+                s_m=s,
+                x_m=float(spline.values[k, 0]),
+                y_m=float(spline.values[k, 1]),
+                hdg_rad=float(hdg[k]),
+                length_m=length,
+                u=(0.0, ut[1] / length, ut[2] / length**2, ut[3] / length**3),
+                v=(0.0, 0.0, vt[2] / length**2, vt[3] / length**3),
+            )
+        )
+        s += length
+    return out
+
+
+def _to_plan_fit(spline: _Spline, q: FloatArray, xy: FloatArray) -> PlanFit:
+    geometries = _to_param_poly3s(spline)
+    knot_s = np.concatenate([[0.0], np.cumsum([g.length_m for g in geometries])])
+    proj = _project(spline, xy, q)
+    piece, _, _ = _locate(spline.knots, proj.q)
+    knot_arc = _knot_arc(spline)
+    within = _arc_at(spline, proj.q, knot_arc) - knot_arc[piece]
+    point_s = knot_s[piece] + within
+    x, y, _ = sample_sorted(geometries, point_s)
     residual = np.hypot(x - xy[:, 0], y - xy[:, 1])
     return PlanFit(tuple(geometries), knot_s, point_s, residual, knot_s[spline.forced])
+
+
+def sample_sorted(
+    geometries: Sequence[PlanGeometry], s_m: ArrayLike
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """x, y, heading at plan-view s (as :func:`lidar2xodr.geometry.sample_plan_view`), in
+    O(N log N + G): samples are grouped by geometry once instead of masked per geometry."""
+    s = np.asarray(s_m, dtype=np.float64)
+    starts = np.array([g.s_m for g in geometries])
+    index = np.clip(np.searchsorted(starts, s, side="right") - 1, 0, len(geometries) - 1)
+    order = np.argsort(index, kind="stable")
+    bounds = np.searchsorted(index[order], np.arange(len(geometries) + 1))
+    x, y, hdg = (np.empty_like(s) for _ in range(3))
+    for k in range(len(geometries)):
+        rows = order[bounds[k] : bounds[k + 1]]
+        if len(rows):
+            x[rows], y[rows], hdg[rows] = sample_geometry(geometries[k], s[rows] - starts[k])
+    return x, y, hdg
 
 
 # --------------------------------------------------------------------------- profiles
@@ -415,33 +628,30 @@ def fit_profile(
 
     Least squares of ``scale * f(s) = values`` (``scale`` (N,) defaults to 1; superelevation
     uses the lateral offsets of border points as scale, so that f = tan of the roll angle).
-    Intervals without data follow from the C1 condition and the slope regularisation.
+    Intervals without data follow from the C1 condition and weak pulls (slopes to 0, second
+    differences of the values to 0). Banded normal equations: O(N + knots).
     """
     s = np.asarray(s_m, dtype=np.float64)
     z = np.asarray(values, dtype=np.float64)
     knots = np.unique(np.asarray(knots_s_m, dtype=np.float64))
-    a_val, a_slope = _hermite_rows(knots, s)
-    design = np.hstack([a_val, a_slope])
-    if scale is not None:
-        design = design * np.asarray(scale, dtype=np.float64)[:, None]
+    row = np.ones_like(s) if scale is None else np.asarray(scale, dtype=np.float64)
     n = len(knots)
-    reg = np.zeros((n + max(n - 2, 0), 2 * n))
-    for i in range(n):  # weak pull of slopes to 0 so that empty intervals stay determined
-        reg[i, n + i] = 1e-6
-    for i in range(n - 2):
-        reg[n + i, i : i + 3] = (1e-6, -2e-6, 1e-6)
-    solution, *_ = np.linalg.lstsq(
-        np.vstack([design, reg]), np.concatenate([z, np.zeros(reg.shape[0])]), rcond=None
+    normal = _Normal.empty(2 * n, 1)
+    k, b = _basis(knots, s)
+    normal.add_rows(2 * k, b, row**2, (row * z)[:, None])
+    reg = np.full(n, _PROFILE_ROW**2)
+    normal.add_rows(2 * np.arange(n) + 1, np.ones((n, 1)), reg)
+    if n > 2:
+        second = np.tile([1.0, 0.0, -2.0, 0.0, 1.0], (n - 2, 1))
+        normal.add_rows(2 * np.arange(n - 2), second, reg[: n - 2])
+    solution = normal.solve({})
+    spline = _Spline(knots, solution[0::2], solution[1::2], np.ones(n, dtype=bool))
+    mono = _monomials(spline)[:, :, 0]
+    h = np.diff(knots)
+    return tuple(
+        Cubic(float(knots[i]), float(c[0]), c[1] / h[i], c[2] / h[i] ** 2, c[3] / h[i] ** 3)
+        for i, c in enumerate(mono)
     )
-    spline = _Spline(knots, solution[:n, None], solution[n:, None], np.ones(n, dtype=bool))
-    records = []
-    for k in range(n - 1):
-        h = knots[k + 1] - knots[k]
-        mono = _piece_monomials(spline, k)[:, 0]
-        records.append(
-            Cubic(float(knots[k]), float(mono[0]), mono[1] / h, mono[2] / h**2, mono[3] / h**3)
-        )
-    return tuple(records)
 
 
 def compact_cubics(records: Sequence[Cubic]) -> tuple[Cubic, ...]:
@@ -496,13 +706,13 @@ def project_to_plan(
     """
     pts = np.asarray(points_m, dtype=np.float64)[:, :2]
     dense_s = np.linspace(0.0, length_m, max(int(np.ceil(length_m / _DENSE_STEP_M)), 1) + 1)
-    x, y, _ = sample_plan_view(geometries, dense_s)
+    x, y, _ = sample_sorted(geometries, dense_s)
     _, idx = cKDTree(np.stack([x, y], axis=1)).query(pts)
     s = dense_s[idx]
     for _ in range(2):
-        x, y, hdg = sample_plan_view(geometries, s)
+        x, y, hdg = sample_sorted(geometries, s)
         along = np.cos(hdg) * (pts[:, 0] - x) + np.sin(hdg) * (pts[:, 1] - y)
         s = np.clip(s + along, 0.0, length_m)
-    x, y, hdg = sample_plan_view(geometries, s)
+    x, y, hdg = sample_sorted(geometries, s)
     t = -np.sin(hdg) * (pts[:, 0] - x) + np.cos(hdg) * (pts[:, 1] - y)
     return s, t

@@ -5,9 +5,12 @@
 - north / south / east / west: the extent of the reference lines (map metres), sampled
   every ``bounds_step_m`` plus every geometry end.
 - ``date``: the configured fixed date (reproducible output), never the clock.
-- accuracy: OpenDRIVE 1.7 has ``<dataQuality><error xyAbsolute xyRelative zAbsolute
-  zRelative/></dataQuality>`` (all four attributes required). Our ``Header`` type has no field
-  for it, so the values go into ``user_data`` under ``dataQuality.error.*`` for the writer.
+- accuracy: OpenDRIVE 1.6/1.7 ``t_dataQuality`` with ``<error xyAbsolute xyRelative zAbsolute
+  zRelative/>`` (all four attributes required). The schema allows it in the additional data
+  of any element; we write it as a child of ``<header>`` (after ``geoReference``, before
+  ``userData``). Our ``Header`` type has no field for it, so the values travel in
+  ``user_data`` under ``dataQuality.error.*``; the writer turns a complete set of the four
+  into the ``<dataQuality>`` element and the reader reads it back into the same keys.
 """
 
 from __future__ import annotations
@@ -16,8 +19,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from lidar2xodr.export.fit import sample_sorted
 from lidar2xodr.geo import LocalFrame
-from lidar2xodr.geometry import sample_plan_view
 from lidar2xodr.io.opendrive import Header, Road
 
 _BOUNDS_STEP_M = 1.0
@@ -63,7 +66,7 @@ def _bounds(roads: Sequence[Road]) -> tuple[float, float, float, float]:
         ends = [g.s_m + g.length_m for g in road.plan_view]
         count = max(int(np.ceil(road.length_m / _BOUNDS_STEP_M)), 1) + 1
         s = np.unique(np.concatenate([np.linspace(0.0, road.length_m, count), ends]))
-        x, y, _ = sample_plan_view(road.plan_view, s)
+        x, y, _ = sample_sorted(road.plan_view, s)
         xs.append(x)
         ys.append(y)
     if not xs:

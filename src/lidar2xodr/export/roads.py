@@ -123,17 +123,29 @@ def _groups(chain: Chain, counts: Sequence[int]) -> list[tuple[int, int]]:
 def _border_offsets(
     chain: Chain, plan: PlanFit, piece_s_m: FloatArray
 ) -> dict[int, list[tuple[FloatArray, FloatArray]]]:
-    """Border index -> list of (s, t) arrays of measured border points, per piece order."""
-    out: dict[int, list[tuple[FloatArray, FloatArray]]] = {}
+    """Border index -> list of (s, t) arrays of measured border points, per piece order.
+
+    All border points of the chain are projected in one call (one dense sampling of the
+    plan view), so the cost is linear in the chain length.
+    """
+    keys: list[tuple[int, int]] = []
+    parts: list[FloatArray] = []
     for k, piece in enumerate(chain.pieces):
         if piece.result is None:
             continue
         for index, pts in sorted(piece.result.borders_m.items()):
-            if len(pts) < 2:
-                continue
-            s, t = project_to_plan(plan.geometries, plan.length_m, pts)
-            inside = (s > piece_s_m[k] - 1.0) & (s < piece_s_m[k + 1] + 1.0)
-            out.setdefault(index, []).append((s[inside], t[inside]))
+            if len(pts) >= 2:
+                keys.append((k, index))
+                parts.append(np.asarray(pts, dtype=np.float64))
+    out: dict[int, list[tuple[FloatArray, FloatArray]]] = {}
+    if not parts:
+        return out
+    s_all, t_all = project_to_plan(plan.geometries, plan.length_m, np.vstack(parts))
+    stops = np.cumsum([len(p) for p in parts])
+    for (k, index), stop, part in zip(keys, stops, parts, strict=True):
+        s, t = s_all[stop - len(part) : stop], t_all[stop - len(part) : stop]
+        inside = (s > piece_s_m[k] - 1.0) & (s < piece_s_m[k + 1] + 1.0)
+        out.setdefault(index, []).append((s[inside], t[inside]))
     return out
 
 

@@ -281,9 +281,38 @@ def _header_element(h: Header) -> Any:
             "offset",
             [(n, _num(v, "header offset")) for n, v in zip(names, offsets, strict=True)],
         )
+    quality = _data_quality(h.user_data)
+    if quality:
+        _sub(_sub(header, "dataQuality"), "error", quality)
     for code, value in h.user_data.items():
-        _sub(header, "userData", [("code", code), ("value", value)])
+        if not (quality and code.startswith(_DATA_QUALITY_ERROR)):
+            _sub(header, "userData", [("code", code), ("value", value)])
     return header
+
+
+_DATA_QUALITY_ERROR = "dataQuality.error."
+_DATA_QUALITY_ATTRS = ("xyAbsolute", "xyRelative", "zAbsolute", "zRelative")
+
+
+def _data_quality(user_data: dict[str, str]) -> list[tuple[str, str]]:
+    """Attributes of ``<header><dataQuality><error>`` (OpenDRIVE 1.6/1.7 ``t_dataQuality``,
+    all four required) from the user_data keys ``dataQuality.error.<attribute>``; empty
+    unless all four are given (partial sets stay userData)."""
+    keys = [_DATA_QUALITY_ERROR + a for a in _DATA_QUALITY_ATTRS]
+    if not all(k in user_data for k in keys):
+        return []
+    extra = sorted(k for k in user_data if k.startswith(_DATA_QUALITY_ERROR) and k not in keys)
+    if extra:
+        raise OpenDriveError(f"header user_data: unknown dataQuality error key {extra[0]!r}")
+    for key in keys:
+        try:
+            number = float(user_data[key])
+        except ValueError as err:
+            raise OpenDriveError(
+                f"header user_data {key}: not a number: {user_data[key]!r}"
+            ) from err
+        _num(number, f"header user_data {key}")
+    return [(a, user_data[k]) for a, k in zip(_DATA_QUALITY_ATTRS, keys, strict=True)]
 
 
 def _road_element(road: Road) -> Any:
@@ -503,8 +532,18 @@ class _Reader:
             offset_y_m=offsets[1],
             offset_z_m=offsets[2],
             offset_hdg_rad=offsets[3],
-            user_data={u.get("code", ""): u.get("value", "") for u in el.findall("userData")},
+            user_data=self.data_quality(el)
+            | {u.get("code", ""): u.get("value", "") for u in el.findall("userData")},
         )
+
+    @staticmethod
+    def data_quality(el: Any) -> dict[str, str]:
+        """``<dataQuality><error>`` attributes as user_data ``dataQuality.error.*``."""
+        error = el.find("dataQuality/error")
+        if error is None:
+            return {}
+        values = {a: error.get(a) for a in _DATA_QUALITY_ATTRS}
+        return {_DATA_QUALITY_ERROR + a: v for a, v in values.items() if v is not None}
 
     def road(self, el: Any) -> Road:
         road_id = el.get("id", "")
