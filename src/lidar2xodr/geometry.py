@@ -84,9 +84,15 @@ def sample_plan_view(
     starts = np.array([g.s_m for g in plan_view])
     index = np.clip(np.searchsorted(starts, s, side="right") - 1, 0, len(plan_view) - 1)
     x, y, hdg = (np.empty_like(s) for _ in range(3))
-    for k in np.unique(index):
-        mask = index == k
-        x[mask], y[mask], hdg[mask] = sample_geometry(plan_view[k], s[mask] - starts[k])
+    # group the samples by geometry once (O(N log N)), not one mask per geometry (O(G N))
+    flat = index.ravel()
+    order = np.argsort(flat, kind="stable")
+    bounds = np.searchsorted(flat[order], np.arange(len(plan_view) + 1))
+    xf, yf, hf, sf = x.reshape(-1), y.reshape(-1), hdg.reshape(-1), s.reshape(-1)
+    for k in range(len(plan_view)):
+        take = order[bounds[k] : bounds[k + 1]]
+        if take.size:
+            xf[take], yf[take], hf[take] = sample_geometry(plan_view[k], sf[take] - starts[k])
     return x, y, hdg
 
 
