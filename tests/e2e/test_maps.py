@@ -96,24 +96,71 @@ def test_worn_busy_converts_its_length(built: Built) -> None:
 
 
 def test_ramps_timesteps_match_their_true_edge(built: Built) -> None:
+    """Issue 4: >= 99.5 % of timesteps on their true edge, all of them away from junctions.
+
+    Bookkeeping: a pass spans ``[start_ns, end_ns)`` and only a bag's last pass includes its
+    end (segments.py), so the timestep where one pass hands over is counted once. The truth
+    is in the simulator's frame (ground_truth.xodr geoReference), the workspace has its own
+    frame: positions are compared through WGS84. Junction nodes: ``motorway_junction`` nodes
+    and nodes where a link meets a motorway (the diverge and the merge). The true edge changes
+    where the vehicle's true position passes a (noisy) OSM node; the matcher sees the GNSS
+    position (white 3 cm plus a slow 5 cm bias, 1-sigma), so within 0.5 m along the road of
+    such a change either neighbour edge counts as right away from junctions.
+    """
+    from lidar2xodr.geo import LocalFrame
+
     drive = built("ramps")
     truth = np.load(drive.sim / "ground_truth.npz")
     times = truth["gnss_time_ns"]
     true_edge = truth["gnss_edge"].astype(str)
     matched = np.full(len(times), "", dtype=object)
+    covered = np.zeros(len(times), dtype=np.int64)
+    ends: list[tuple[int, str]] = []
     for segment_id in drive.workspace.segment_ids():
         segment = drive.workspace.read_segment(segment_id)
         for p in segment.passes:
-            matched[(times >= p.start_ns) & (times <= p.end_ns)] = segment.edge.id
+            inside = (times >= p.start_ns) & (times < p.end_ns)
+            matched[inside] = segment.edge.id
+            covered += inside
+            ends.append((p.end_ns, segment.edge.id))
+    for end_ns, edge_id in ends:  # a bag's last pass ends on its last timestep
+        last = (times == end_ns) & (covered == 0)
+        matched[last] = edge_id
+        covered += last
+    assert covered.max() == 1
     share = np.mean(matched == true_edge)
     assert share >= 0.995
-    # away from the junction nodes (30 m) every timestep is right
-    network = drive.workspace.network
-    frame = drive.workspace.frame
-    nodes = np.array(
-        [frame.to_xy(*network.nodes[n]) for n in network.junction_nodes]
-        + [frame.to_xy(*network.nodes[e.from_node]) for e in network.edges if e.is_link]
-    ).reshape(-1, 2)
-    ego = truth["ego_position_m"][:, :2]
+    # away from the junction nodes (30 m) every timestep is right, up to the GNSS at a node
+    network, frame = drive.workspace.network, drive.workspace.frame
+    link_nodes = {n for e in network.edges if e.is_link for n in (e.from_node, e.to_node)}
+    main_nodes = {n for e in network.edges if not e.is_link for n in (e.from_node, e.to_node)}
+    junctions = sorted(set(network.junction_nodes) | (link_nodes & main_nodes))
+    nodes = np.array([frame.to_xy(*network.nodes[n]) for n in junctions]).reshape(-1, 2)
+    sim_frame = LocalFrame.from_proj_string(read_opendrive(drive.truth).header.geo_reference)
+    ego = np.column_stack(frame.to_xy(*sim_frame.to_latlon(*truth["ego_position_m"][:, :2].T)))
     far = np.min(np.linalg.norm(ego[:, None, :] - nodes[None], axis=2), axis=1) > 30.0
-    assert np.all(matched[far] == true_edge[far])
+    edge_s_m, edge_ids = truth["edge_s_m"], truth["edge_ids"].astype(str)
+    near_change = [
+        edge_ids[np.clip(np.searchsorted(edge_s_m, s, side="right") - 1, 0, len(edge_ids) - 1)]
+        for s in (truth["ego_s_m"] - 0.5, truth["ego_s_m"] + 0.5)
+    ]
+    right = (matched == near_change[0]) | (matched == near_change[1])
+    assert np.all(right[far])
+
+
+def test_rebuild_in_process_gives_the_same_bytes(built: Built, tmp_path: Path) -> None:
+    """Deterministic: same inputs and config give a byte-identical map, whatever executor."""
+    from lidar2xodr.config import load_config
+    from lidar2xodr.pipeline import build
+
+    drive = built("gentle")
+    again = tmp_path / "again.xodr"
+    build(
+        [drive.sim / "drive"],
+        drive.sim / "map.osm",
+        again,
+        workspace=tmp_path / "ws",
+        config=load_config(),
+        jobs=1,
+    )
+    assert again.read_bytes() == drive.xodr.read_bytes()
