@@ -331,6 +331,17 @@ class ProgressReporter:
 
 
 # @segment-plot
+@main.command("segment-plot")
+@click.argument("workspace", type=existing_path)
+@click.argument("segment_id")
+@click.option("--out", "out", type=out_path, default=Path("segment.png"), show_default=True)
+def segment_plot_cmd(workspace: Path, segment_id: str, out: Path) -> None:
+    """Draw the paper's Fig. 4 for one segment (markings, directions, stripes, reference)."""
+    from lidar2xodr.extraction.plot import plot_workspace_segment
+
+    click.echo(str(plot_workspace_segment(workspace, segment_id, out_path=out)))
+
+
 # @build
 def _executor_options(func: Any) -> Any:
     for option in reversed(

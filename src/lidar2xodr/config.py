@@ -106,8 +106,10 @@ class ExtractionConfig(_Frozen):
     search_radius_factor: float = 0.5  # ball radius = 0.5 x lane width (paper III-D)
     solid_coverage: float = 0.7  # painted share of a stripe's span above which it is solid
     border_max_misfit_m: float = 0.8
+    group_tolerance_m: float = 0.5  # stripes closer laterally than this are one border
     ambiguity_margin: float = 1.0
     neighbour_match_m: float = 0.75
+    neighbour_extend_m: float = 25.0  # neighbour borders continued straight beyond their ends
     reference_window_m: float = 6.0  # half window of the robust local line fit
     guide_bin_m: float = 10.0
     direction_min_length_m: float = 2.0  # shorter markings take their neighbours' direction
@@ -116,6 +118,7 @@ class ExtractionConfig(_Frozen):
     merge_lateral_m: float = 0.4
     absorb_lateral_m: float = 0.4  # chains on another chain's line are one stripe
     link_lateral_m: float = 0.5  # candidates this close to the search line: nearest ahead wins
+    link_max_lateral_m: float = 1.0  # candidates further off the search line are never linked
     seed: int = 0
 
 

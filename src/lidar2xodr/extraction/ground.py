@@ -1,0 +1,194 @@
+"""Step 2 (paper III-C): RANSAC ground planes; keep inliers and everything below them.
+
+One plane per *distance window* along the road (default 10 m), not per segment and not per
+frame. Measured on the synthetic curved, hilly road of ``benchmarks/bench_extract.py`` (crest
+R 2000 m, 2 % grade, 2.5 % crossfall; RMS of the true asphalt points to their plane, noise
+0.015 m; ``benchmarks/results/extract.md``):
+
+- one plane per 150 m segment: 0.70 m RMS, 70 % of the asphalt outside the 0.08 m inlier
+  band - a crest or a change of grade leaves any single plane;
+- one plane per 5 frames (0.5 s): 0.025 m, 0.042 m beyond 20 m range, 0.8 % outside - a
+  Livox frame covers the road from ~3 m to 60+ m ahead, so a frame window spans the crest
+  too, and its plane is dominated by the dense near points;
+- distance windows of 5, 10 or 20 m: 0.015 m (the noise), nothing outside, at every range -
+  a short patch of the physical road is planar, and crossfall is just a tilt of it.
+
+Windows with few points (the far end, seen only from afar) or whose plane is tilted more
+than 2 degrees against its neighbours (fitted to the verge) take a neighbour's plane.
+
+RANSAC is vectorised: all hypotheses (point triples of a random subsample) are scored at once
+as one (subsample x hypotheses) distance matrix; the best plane is refined by a least-squares
+fit to its inliers. Planes steeper than ``max_tilt_deg`` are rejected (walls, vehicles).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from lidar2xodr.extraction.accumulate import dot_rows
+from lidar2xodr.model import FloatArray
+
+log = logging.getLogger(__name__)
+
+BoolArray = NDArray[np.bool_]
+_MIN_WINDOW_POINTS = 30
+_KINK_DEG = 2.0
+_SPARSE_SHARE = 0.1  # windows with fewer points than this share of the median borrow a plane
+
+
+@dataclass(frozen=True, slots=True)
+class GroundPlanes:
+    """Planes of the distance windows; ``n·p = d`` with the upward unit normal ``n``.
+
+    ``edges_m``: (W + 1,) window borders along ``axis`` (unit (3,) horizontal direction,
+    segment frame); ``normals``: (W, 3); ``offsets_m``: (W,).
+    """
+
+    axis: FloatArray
+    edges_m: FloatArray
+    normals: FloatArray
+    offsets_m: FloatArray
+
+    def window_of(self, xyz_m: FloatArray) -> NDArray[np.int64]:
+        """Window index (clipped) of each (N, 3) point."""
+        along = dot_rows(xyz_m, self.axis)
+        index = np.searchsorted(self.edges_m, along, side="right") - 1
+        return np.clip(index, 0, self.normals.shape[0] - 1).astype(np.int64)
+
+    def normal_at(self, xyz_m: FloatArray) -> FloatArray:
+        """Upward road-plane normal (N, 3) at each point."""
+        out: FloatArray = self.normals[self.window_of(xyz_m)]
+        return out
+
+    def height_above(self, xyz_m: FloatArray) -> FloatArray:
+        """Signed distance (N,) of each point above its window's plane."""
+        w = self.window_of(xyz_m)
+        out: FloatArray = np.einsum("ij,ij->i", xyz_m, self.normals[w]) - self.offsets_m[w]
+        return out
+
+
+def fit_plane_ransac(
+    points_m: FloatArray,
+    *,
+    iterations: int,
+    inlier_m: float,
+    subsample: int,
+    max_tilt_deg: float,
+    rng: np.random.Generator,
+) -> tuple[FloatArray, float] | None:
+    """Best plane (upward normal, offset) of (N, 3) points, or None when none is level enough."""
+    if points_m.shape[0] < 3:
+        return None
+    take = min(subsample, points_m.shape[0])
+    sub = points_m[rng.choice(points_m.shape[0], size=take, replace=False)]
+    tri = rng.integers(0, take, size=(iterations, 3))
+    a, b, c = sub[tri[:, 0]], sub[tri[:, 1]], sub[tri[:, 2]]
+    normal = np.cross(b - a, c - a)
+    norm = np.linalg.norm(normal, axis=1)
+    normal = normal / np.maximum(norm, 1e-12)[:, None]
+    normal *= np.where(normal[:, 2:3] < 0, -1.0, 1.0)
+    level = (norm > 1e-9) & (normal[:, 2] >= np.cos(np.radians(max_tilt_deg)))
+    if not level.any():
+        return None
+    offset = np.einsum("ij,ij->i", normal, a)
+    score = (np.abs(np.einsum("pj,kj->pk", sub, normal) - offset) < inlier_m).sum(axis=0)
+    score[~level] = -1
+    best = int(np.argmax(score))
+    inliers = sub[np.abs(dot_rows(sub, normal[best]) - offset[best]) < inlier_m]
+    return _least_squares_plane(inliers, normal[best], float(offset[best]))
+
+
+def _least_squares_plane(
+    points_m: FloatArray, normal: FloatArray, offset: float
+) -> tuple[FloatArray, float]:
+    if points_m.shape[0] < 3:
+        return normal, offset
+    centre = points_m.mean(axis=0)
+    _, _, vt = np.linalg.svd(points_m - centre, full_matrices=False)
+    refined = vt[2] * (1.0 if vt[2, 2] >= 0 else -1.0)
+    if float(refined @ normal) < np.cos(np.radians(5.0)):
+        return normal, offset
+    return refined, float(refined @ centre)
+
+
+def fit_ground(
+    *,
+    xyz_m: FloatArray,
+    axis: FloatArray,
+    window_m: float,
+    iterations: int,
+    inlier_m: float,
+    subsample: int,
+    max_tilt_deg: float,
+    seed: int,
+) -> GroundPlanes:
+    """One RANSAC plane per ``window_m`` of ``xyz_m · axis``; sparse windows borrow a neighbour.
+
+    A window with fewer than 10 % of the median window's points (the far end of the
+    segment, seen only from afar) takes the plane of the nearest fitted window: measured,
+    its own fit is metres off.
+
+    Raises ValueError when no window holds a level plane (the caller names the segment).
+    """
+    rng = np.random.default_rng(seed)
+    along = dot_rows(xyz_m, axis)
+    lo, hi = float(along.min()), float(along.max())
+    count = max(1, int(np.ceil((hi - lo) / window_m)))
+    edges = lo + window_m * np.arange(count + 1, dtype=np.float64)
+    index = np.clip(np.searchsorted(edges, along, side="right") - 1, 0, count - 1)
+    order = np.argsort(index, kind="stable")
+    bounds = np.searchsorted(index[order], np.arange(count + 1))
+    normals = np.full((count, 3), np.nan)
+    offsets = np.full(count, np.nan)
+    sizes = np.diff(bounds)
+    min_points = max(_MIN_WINDOW_POINTS, int(_SPARSE_SHARE * np.median(sizes[sizes > 0])))
+    for w in range(count):
+        members = xyz_m[order[bounds[w] : bounds[w + 1]]]
+        if members.shape[0] < min_points:
+            continue
+        fit = fit_plane_ransac(
+            members,
+            iterations=iterations,
+            inlier_m=inlier_m,
+            subsample=subsample,
+            max_tilt_deg=max_tilt_deg,
+            rng=rng,
+        )
+        if fit is not None:
+            normals[w], offsets[w] = fit
+    _drop_kinks(normals, offsets)
+    good = np.flatnonzero(np.isfinite(offsets))
+    if good.size == 0:
+        raise ValueError("no level ground plane in any window")
+    nearest = good[np.abs(np.arange(count)[:, None] - good[None, :]).argmin(axis=1)]
+    return GroundPlanes(axis, edges, normals[nearest], offsets[nearest])
+
+
+def _drop_kinks(normals: FloatArray, offsets: FloatArray) -> None:
+    """Invalidate (in place) planes tilted against their neighbourhood by > _KINK_DEG.
+
+    A real road turns its plane by tenths of a degree per window (crest R 2000 m: 0.3
+    degrees per 10 m); a window far off the median of its +-2 neighbours was fitted to the
+    verge or a vehicle and takes a neighbour's plane instead.
+    """
+    fitted = np.isfinite(offsets)
+    bad = []
+    for w in np.flatnonzero(fitted):
+        near = [k for k in range(w - 2, w + 3) if 0 <= k < offsets.size and fitted[k] and k != w]
+        if len(near) < 2:
+            continue
+        median = np.median(normals[near], axis=0)
+        median /= np.linalg.norm(median)
+        if float(normals[w] @ median) < np.cos(np.radians(_KINK_DEG)):
+            bad.append(w)
+    offsets[bad] = np.nan
+
+
+def ground_mask(*, xyz_m: FloatArray, planes: GroundPlanes, inlier_m: float) -> BoolArray:
+    """Plane inliers and points below the plane (sloped roadsides, paper III-C)."""
+    mask: BoolArray = planes.height_above(xyz_m) <= inlier_m
+    return mask

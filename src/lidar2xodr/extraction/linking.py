@@ -1,0 +1,238 @@
+"""Step 5 (paper III-D): marking directions by a RANSAC 3D line, then the directed search.
+
+From each marking centre ``c`` with search direction ``v``, candidate centres are looked up
+in a ball of radius ``radius_m`` (half the regulatory lane width) around
+``p_c = c + v·d`` for d = 3, 6, ... m up to ``max_distance_m`` (1.5 x the regulatory centre
+distance, dash + gap). The first d with a candidate ends the search.
+
+Choice among several candidates (documented deviation): half a lane width (1.875 m) is
+close to the distance of the neighbouring stripe once ``v`` is a few degrees off, so the
+candidate with the *smallest lateral offset to the search line* ``c + t·v`` wins, not the
+nearest to ``p_c``. Candidates must lie ahead (t > 0), must not have a predecessor yet and
+must not close a cycle. Among the candidates within ``lateral_m`` of the search line the
+nearest ahead is taken (so fragments of one line are not skipped into parallel chains).
+Candidates further than ``max_lateral_m`` from the search line are never taken (seen on the
+simulator: a sparse right edge line 3.5 m beside a dashed line's end).
+
+Stabilisation (paper eq. 1): once a marking was reached from a predecessor, its search
+direction is ``v = γ·v*(i) + (1 - γ)·v*(i-1)`` (normalised), v* the RANSAC directions of
+the marking and its predecessor. Everything is 3D. The ego trajectory is not used, so ego
+lane changes do not create wrong links.
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from lidar2xodr.extraction.clustering import marking_from_points, orient
+from lidar2xodr.model import FloatArray, IntArray, Marking
+
+log = logging.getLogger(__name__)
+
+_MIN_AHEAD_M = 0.5
+_CONSENSUS_NEAREST = 5
+_MIN_LINK_M = 1.0
+
+
+def fit_line_ransac(
+    points_m: FloatArray, *, iterations: int, inlier_m: float, rng: np.random.Generator
+) -> FloatArray:
+    """Unit direction (3,) of the best RANSAC line through (N, 3) points, oriented to +x.
+
+    All point pairs hypotheses are scored at once; the winner is refined by the principal
+    axis of its inliers.
+    """
+    n = points_m.shape[0]
+    if n < 3:
+        return orient(points_m[-1] - points_m[0]) if n == 2 else np.array([1.0, 0.0, 0.0])
+    pairs = rng.integers(0, n, size=(iterations, 2))
+    a, b = points_m[pairs[:, 0]], points_m[pairs[:, 1]]
+    d = b - a
+    length = np.linalg.norm(d, axis=1)
+    d = d / np.maximum(length, 1e-12)[:, None]
+    rel = points_m[:, None, :] - a[None, :, :]
+    along = np.einsum("pkj,kj->pk", rel, d)
+    dist2 = np.einsum("pkj,pkj->pk", rel, rel) - along**2
+    score = (dist2 < inlier_m**2).sum(axis=0)
+    score[length < 1e-6] = -1
+    best = int(np.argmax(score))
+    inliers = points_m[dist2[:, best] < inlier_m**2]
+    if inliers.shape[0] < 3:
+        return orient(d[best])
+    _, _, vt = np.linalg.svd(inliers - inliers.mean(axis=0), full_matrices=False)
+    return orient(vt[0])
+
+
+def with_ransac_directions(
+    markings: tuple[Marking, ...], *, iterations: int, inlier_m: float, seed: int
+) -> tuple[Marking, ...]:
+    """The markings with their RANSAC line direction (centre, length, width recomputed)."""
+    rng = np.random.default_rng(seed)
+    return tuple(
+        marking_from_points(
+            m.points_m,
+            fit_line_ransac(m.points_m, iterations=iterations, inlier_m=inlier_m, rng=rng),
+            solid=m.solid,
+        )
+        for m in markings
+    )
+
+
+def consensus_directions(
+    *,
+    centres_m: FloatArray,
+    directions: FloatArray,
+    lengths_m: FloatArray,
+    min_length_m: float,
+    radius_m: float,
+) -> FloatArray:
+    """Directions of short markings replaced by the length-weighted mean of their neighbours.
+
+    Beyond the paper: on sparse Livox data many clusters are partial scans well below a
+    metre, whose RANSAC line points anywhere and would send the search to the neighbouring
+    stripe. Markings shorter than ``min_length_m`` take the mean direction of the markings
+    at least that long within ``radius_m`` (3D); without such neighbours they keep theirs.
+    """
+    long = lengths_m >= min_length_m
+    out = directions.copy()
+    if not long.any() or long.all():
+        return out
+    tree = cKDTree(centres_m[long])
+    long_dirs = directions[long] * np.minimum(lengths_m[long], 6.0)[:, None]
+    nearest = min(_CONSENSUS_NEAREST, int(long.sum()))
+    for i in np.flatnonzero(~long):
+        near = tree.query_ball_point(centres_m[i], radius_m)
+        if not near:  # no long marking around: the few nearest ones, however far
+            near = np.atleast_1d(tree.query(centres_m[i], k=nearest)[1]).tolist()
+        out[i] = orient(long_dirs[near].sum(axis=0))
+    return out
+
+
+def lateral_offset(origin_m: FloatArray, direction: FloatArray, points_m: FloatArray) -> FloatArray:
+    """Distance (N,) of points from the line ``origin + t·direction`` (3D)."""
+    rel = points_m - origin_m
+    along = rel @ direction
+    out: FloatArray = np.linalg.norm(rel - along[:, None] * direction, axis=1)
+    return out
+
+
+def head_of(index: int, predecessor: IntArray) -> int:
+    """First marking of the chain holding ``index``."""
+    while predecessor[index] >= 0:
+        index = int(predecessor[index])
+    return index
+
+
+def link_markings(
+    *,
+    centres_m: FloatArray,
+    directions: FloatArray,
+    successor: IntArray,
+    step_m: float,
+    max_distance_m: float,
+    radius_m: float,
+    gamma: float,
+    lateral_m: float,
+    max_lateral_m: float,
+    reliable: NDArray[np.bool_] | None = None,
+) -> IntArray:
+    """Successor index (M,) of every marking (-1 = none); ``successor`` pre-links solid parts.
+
+    Markings are visited by increasing distance to the segment origin. ``reliable``: markings
+    long enough for their own direction; for the others, once reached, the vector from
+    their predecessor stands in for v*(i) in the stabilisation.
+    """
+    if reliable is None:
+        reliable = np.ones(centres_m.shape[0], dtype=bool)
+    succ = successor.copy()
+    pred = np.full(succ.shape[0], -1, dtype=np.int64)
+    pred[succ[succ >= 0]] = np.flatnonzero(succ >= 0)
+    if centres_m.shape[0] < 2:
+        return succ
+    tree = cKDTree(centres_m)
+    distances = np.arange(step_m, max_distance_m + 1e-9, step_m)
+    for i in np.argsort(np.linalg.norm(centres_m, axis=1)):
+        if succ[i] >= 0:
+            continue
+        v = directions[i]
+        if pred[i] >= 0:
+            own = directions[i]
+            link = centres_m[i] - centres_m[pred[i]]
+            if not reliable[i] and float(np.linalg.norm(link)) >= _MIN_LINK_M:
+                own = link / float(np.linalg.norm(link))  # a partial scan: trust the chain
+            v = gamma * own + (1 - gamma) * directions[pred[i]]
+            v = v / max(float(np.linalg.norm(v)), 1e-12)
+        j = _search(
+            int(i),
+            v,
+            centres_m=centres_m,
+            tree=tree,
+            distances=distances,
+            radius_m=radius_m,
+            lateral_m=lateral_m,
+            max_lateral_m=max_lateral_m,
+            pred=pred,
+        )
+        if j >= 0:
+            succ[i], pred[j] = j, i
+    return succ
+
+
+def _search(
+    i: int,
+    v: FloatArray,
+    *,
+    centres_m: FloatArray,
+    tree: cKDTree,
+    distances: FloatArray,
+    radius_m: float,
+    lateral_m: float,
+    max_lateral_m: float,
+    pred: IntArray,
+) -> int:
+    head = head_of(i, pred)
+    for d in distances:
+        found = np.asarray(tree.query_ball_point(centres_m[i] + v * d, radius_m), dtype=np.int64)
+        found = found[(found != i) & (pred[found] < 0) & (found != head)]
+        if found.size == 0:
+            continue
+        ahead = (centres_m[found] - centres_m[i]) @ v
+        found = found[ahead > _MIN_AHEAD_M]
+        ahead = ahead[ahead > _MIN_AHEAD_M]
+        if found.size:
+            offsets = lateral_offset(centres_m[i], v, centres_m[found])
+            near = offsets <= max_lateral_m
+            found, ahead, offsets = found[near], ahead[near], offsets[near]
+        if found.size:
+            close = offsets <= lateral_m
+            if close.any():
+                return int(found[close][np.argmin(ahead[close])])
+            return int(found[np.argmin(offsets)])
+    return -1
+
+
+def chains_from_successors(successor: IntArray) -> list[list[int]]:
+    """Chains (marking indices in link order) from a successor array; singletons included."""
+    has_pred = np.zeros(successor.shape[0], dtype=bool)
+    has_pred[successor[successor >= 0]] = True
+    chains: list[list[int]] = []
+    for start in np.flatnonzero(~has_pred):
+        chain = [int(start)]
+        while successor[chain[-1]] >= 0:
+            chain.append(int(successor[chain[-1]]))
+        chains.append(chain)
+    return chains
+
+
+def solid_successors(count: int, solid_chains: tuple[tuple[int, ...], ...]) -> IntArray:
+    """Successor array with the parts of each split solid cluster already connected."""
+    succ = np.full(count, -1, dtype=np.int64)
+    for chain in solid_chains:
+        for a, b in itertools.pairwise(chain):
+            succ[a] = b
+    return succ

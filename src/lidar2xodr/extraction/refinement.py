@@ -1,0 +1,181 @@
+"""Step 6 (paper III-E): fuse chains through their end points with a longer search.
+
+Only chain ends take part. The markings of each chain are ordered along the chain (the
+paper sorts by distance to the segment origin; the projection on the chain's own direction
+gives the same order ahead of the origin and stays right next to it), chains are visited by
+the distance of their first marking to the origin. From the last two centres of a chain the
+search of step 5 runs again up to ``max_distance_m`` (3.5 x the centre distance) for the
+*first* marking of another chain; a hit fuses the two chains, and the search goes on from
+the new end.
+
+Beyond the paper: over 63 m a straight extrapolation leaves a curve (R = 600 m: 3.3 m off
+at 63 m, nearer to the neighbouring stripe than to its own). When a chain spans more than 30 m,
+its last centres are fitted by a parabola in the frame of its end direction (kept only when
+the fit is tight, curvature clipped to a 300 m radius) and the search follows that parabola.
+Candidates further than ``max_lateral_m`` from the predicted line are never fused.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lidar2xodr.model import FloatArray
+
+_UP = np.array([0.0, 0.0, 1.0])
+_CURVE_SPAN_M = 30.0
+_CURVE_FIT_M = 80.0
+_CURVE_FIT_RMS_M = 0.1
+_MAX_CURV_TERM = 1.0 / (2 * 300.0)  # parabola term of a 300 m radius, the tightest motorway
+_MIN_AHEAD_M = 0.5
+_ABSORB_MARGIN = 0.25  # share of a polyline piece a point may lie beyond its ends
+_ABSORB_BEYOND_M = 10.0  # distance a point may lie beyond the polyline's first/last centre
+
+
+def order_chain(chain: list[int], centres_m: FloatArray) -> list[int]:
+    """Chain markings sorted along the chain's overall direction."""
+    if len(chain) < 2:
+        return list(chain)
+    pts = centres_m[chain]
+    axis = pts[-1] - pts[0]
+    if float(np.linalg.norm(axis)) < 1e-9:
+        return list(chain)
+    if axis[0] < 0:
+        axis = -axis
+    return [chain[k] for k in np.argsort(pts @ axis, kind="stable")]
+
+
+def _end_model(
+    pts: FloatArray, fallback_dir: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray, float]:
+    """End point, unit direction, horizontal left normal and curvature term of a chain end."""
+    end = pts[-1]
+    v = pts[-1] - pts[-2] if pts.shape[0] >= 2 else fallback_dir
+    v = v / max(float(np.linalg.norm(v)), 1e-12)
+    side = np.cross(_UP, v)
+    side = side / max(float(np.linalg.norm(side)), 1e-12)
+    curv = 0.0
+    rel = pts - end
+    along = rel @ v
+    keep = along > -_CURVE_FIT_M
+    if pts.shape[0] >= 3 and float(-along[keep].min()) > _CURVE_SPAN_M:
+        a, lat = along[keep], rel[keep] @ side
+        design = np.stack([a, a**2], axis=1)
+        coef, *_ = np.linalg.lstsq(design, lat, rcond=None)
+        fit_rms = float(np.sqrt(np.mean((design @ coef - lat) ** 2)))
+        if fit_rms <= _CURVE_FIT_RMS_M:  # a zigzag of fragments says nothing about curvature
+            curv = float(np.clip(coef[1], -_MAX_CURV_TERM, _MAX_CURV_TERM))
+    return end, v, side, curv
+
+
+def refine_chains(
+    *,
+    chains: list[list[int]],
+    centres_m: FloatArray,
+    directions: FloatArray,
+    step_m: float,
+    max_distance_m: float,
+    radius_m: float,
+    absorb_lateral_m: float,
+    max_lateral_m: float,
+) -> list[list[int]]:
+    """Fused chains, each ordered along the road, sorted by their start's origin distance."""
+    work = [order_chain(c, centres_m) for c in chains if c]
+    work.sort(key=lambda c: float(np.linalg.norm(centres_m[c[0]])))
+    alive = [True] * len(work)
+    distances = np.arange(step_m, max_distance_m + 1e-9, step_m)
+    for k in range(len(work)):
+        if not alive[k]:
+            continue
+        while True:
+            j = _find_start(
+                k,
+                work,
+                alive=alive,
+                centres_m=centres_m,
+                directions=directions,
+                distances=distances,
+                radius_m=radius_m,
+                max_lateral_m=max_lateral_m,
+            )
+            if j < 0:
+                break
+            work[k] = work[k] + work[j]
+            alive[j] = False
+    fused = [c for c, a in zip(work, alive, strict=True) if a]
+    return absorb_overlapping(chains=fused, centres_m=centres_m, lateral_m=absorb_lateral_m)
+
+
+def absorb_overlapping(
+    *, chains: list[list[int]], centres_m: FloatArray, lateral_m: float
+) -> list[list[int]]:
+    """Chains lying on another chain's line merged into it (beyond the paper).
+
+    Fragments of one line that the end-to-start search cannot fuse because they overlap
+    along the road (interleaved partial scans) become one stripe when the centres of the
+    shorter chain that overlap the longer one all lie within ``lateral_m`` of its centre
+    polyline.
+    """
+    order = sorted(range(len(chains)), key=lambda k: -len(chains[k]))
+    merged: list[list[int]] = []
+    for k in order:
+        chain = chains[k]
+        for target in merged:
+            if len(target) >= 2 and _on_polyline(centres_m[chain], centres_m[target], lateral_m):
+                target.extend(chain)
+                target[:] = order_chain(target, centres_m)
+                break
+        else:
+            merged.append(list(chain))
+    merged.sort(key=lambda c: float(np.linalg.norm(centres_m[c[0]])))
+    return merged
+
+
+def _on_polyline(points: FloatArray, line: FloatArray, lateral_m: float) -> bool:
+    """Points overlap the polyline's extent (+ a margin) and all overlapping ones are within
+    ``lateral_m`` of it (points beyond its ends continue it and do not count)."""
+    a, b = line[:-1], line[1:]
+    seg = b - a
+    seg_len2 = np.maximum(np.einsum("ij,ij->i", seg, seg), 1e-12)
+    rel = points[:, None, :] - a[None, :, :]
+    u = np.einsum("pij,ij->pi", rel, seg) / seg_len2
+    lo = np.full(seg_len2.shape, -_ABSORB_MARGIN)
+    hi = np.full(seg_len2.shape, 1 + _ABSORB_MARGIN)
+    lo[0] = -_ABSORB_BEYOND_M / np.sqrt(seg_len2[0])
+    hi[-1] = 1 + _ABSORB_BEYOND_M / np.sqrt(seg_len2[-1])
+    inside = (u >= lo) & (u <= hi)
+    proj = a[None] + u[..., None] * seg[None]  # extended line: lateral distance only
+    dist = np.linalg.norm(points[:, None, :] - proj, axis=2)
+    dist = np.where(inside, dist, np.inf).min(axis=1)
+    within = np.isfinite(dist)
+    return bool(within.any() and np.all(dist[within] <= lateral_m))
+
+
+def _find_start(
+    k: int,
+    work: list[list[int]],
+    *,
+    alive: list[bool],
+    centres_m: FloatArray,
+    directions: FloatArray,
+    distances: FloatArray,
+    radius_m: float,
+    max_lateral_m: float,
+) -> int:
+    chain = work[k]
+    others = [j for j in range(len(work)) if alive[j] and j != k]
+    if not others:
+        return -1
+    starts = centres_m[[work[j][0] for j in others]]
+    end, v, side, curv = _end_model(centres_m[chain], directions[chain[-1]])
+    rel = starts - end
+    ahead = rel @ v
+    lateral = rel - ahead[:, None] * v - (curv * ahead**2)[:, None] * side
+    offset = np.linalg.norm(lateral, axis=1)
+    for d in distances:
+        centre = end + v * d + side * curv * d * d
+        hit = (np.linalg.norm(starts - centre, axis=1) <= radius_m) & (ahead > _MIN_AHEAD_M)
+        hit &= offset <= max_lateral_m
+        if hit.any():
+            best = np.flatnonzero(hit)[np.argmin(offset[hit])]
+            return others[int(best)]
+    return -1

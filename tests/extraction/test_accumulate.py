@@ -1,0 +1,86 @@
+"""Step 1: per-point de-skew and the segment frame (paper III-C)."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from lidar2xodr.extraction.accumulate import accumulate, interpolate_poses
+from lidar2xodr.model import PoseSeries, Transform
+
+
+def _turning_poses() -> PoseSeries:
+    """Constant speed and yaw rate: exact under linear position only along a straight."""
+    t_s = np.arange(0.0, 2.0 + 1e-9, 0.01)
+    yaw = 0.3 + 0.2 * t_s
+    pos = np.stack([1000.0 + 30.0 * t_s, -200.0 + 0.0 * t_s, 50.0 + 0.1 * t_s], axis=1)
+    quat = Rotation.from_euler("z", yaw[:, None]).as_quat()
+    return PoseSeries((t_s * 1e9).astype(np.int64) + 10**18, pos, quat)
+
+
+def test_slerp_is_exact_for_constant_yaw_rate() -> None:
+    poses = _turning_poses()
+    times = poses.time_ns[0] + np.array([5_000_000, 123_456_789, 1_999_000_000])
+    _, quat = interpolate_poses(
+        time_ns=times,
+        pose_time_ns=poses.time_ns,
+        position_m=poses.position_m,
+        rotation_xyzw=poses.rotation_xyzw,
+    )
+    yaw = Rotation.from_quat(quat).as_euler("zyx")[:, 0]
+    expected = 0.3 + 0.2 * (times - poses.time_ns[0]) / 1e9
+    np.testing.assert_allclose(yaw, expected, atol=1e-9)
+
+
+def test_a_fixed_map_point_stays_fixed_in_the_segment_frame() -> None:
+    poses = _turning_poses()
+    rng = np.random.default_rng(0)
+    times = np.sort(rng.integers(poses.time_ns[0], poses.time_ns[-1], 500))
+    extrinsic = Transform(
+        "base_link", "livox", np.array([1.5, 0.1, 1.6]), Rotation.from_euler("y", 0.07).as_quat()
+    )
+    origin = Transform("map", "segment", poses.position_m[0], poses.rotation_xyzw[0])
+    target_map = np.array([1030.0, -190.0, 49.0])
+    t_s = (times - poses.time_ns[0]) / 1e9
+    base_rot = Rotation.from_euler("z", (0.3 + 0.2 * t_s)[:, None])
+    base_pos = np.stack([1000.0 + 30.0 * t_s, -200.0 + 0.0 * t_s, 50.0 + 0.1 * t_s], axis=1)
+    sensor_rot = base_rot * Rotation.from_quat(extrinsic.rotation_xyzw)
+    sensor_pos = base_pos + base_rot.apply(extrinsic.translation_m)
+    xyz_sensor = sensor_rot.inv().apply(target_map - sensor_pos).astype(np.float32)
+    out = accumulate(
+        xyz_sensor_m=xyz_sensor, time_ns=times, poses=poses, extrinsic=extrinsic, origin=origin
+    )
+    expected = origin.inverse().apply(target_map[None, :])[0]
+    np.testing.assert_allclose(out, np.broadcast_to(expected, out.shape), atol=2e-5)
+    without_deskew = accumulate(
+        xyz_sensor_m=xyz_sensor,
+        time_ns=np.full_like(times, times[0]),
+        poses=poses,
+        extrinsic=extrinsic,
+        origin=origin,
+    )
+    assert np.abs(without_deskew - expected).max() > 1.0  # the de-skew matters
+
+
+def test_fast_grid_path_equals_the_exact_slerp() -> None:
+    """Above 10 000 points accumulate() slerps on a 1 ms grid; compare with per-point slerp."""
+    from lidar2xodr.extraction.accumulate import poses_in_frame, rotate, rotate_points
+    from lidar2xodr.model import quat_to_matrix
+
+    poses = _turning_poses()
+    rng = np.random.default_rng(5)
+    n = 30_000
+    times = np.sort(rng.integers(poses.time_ns[0], poses.time_ns[-1], n))
+    xyz = rng.uniform(-40, 40, (n, 3)).astype(np.float32)
+    extrinsic = Transform("base_link", "livox", np.array([1.5, 0.0, 1.6]), np.array([0, 0, 0, 1.0]))
+    origin = Transform("map", "segment", poses.position_m[0], poses.rotation_xyzw[0])
+    fast = accumulate(
+        xyz_sensor_m=xyz, time_ns=times, poses=poses, extrinsic=extrinsic, origin=origin
+    )
+    position, rotation = poses_in_frame(poses=poses, frame=origin.inverse())
+    pos, quat = interpolate_poses(
+        time_ns=times, pose_time_ns=poses.time_ns, position_m=position, rotation_xyzw=rotation
+    )
+    base = rotate_points(xyz.astype(np.float64), quat_to_matrix(extrinsic.rotation_xyzw))
+    exact = rotate(quat, base + extrinsic.translation_m) + pos
+    np.testing.assert_allclose(fast, exact, atol=1e-5)

@@ -1,0 +1,49 @@
+"""Step 4: DBSCAN, fragment merge, solid split (paper III-D)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lidar2xodr.extraction.clustering import cluster_markings
+
+
+def _line(rng: np.random.Generator, x0: float, x1: float, y: float, n: int) -> np.ndarray:
+    x = rng.uniform(x0, x1, n)
+    return np.stack([x, y + rng.uniform(-0.07, 0.07, n), rng.normal(0, 0.01, n)], axis=1)
+
+
+def _run(points: np.ndarray) -> tuple:  # type: ignore[type-arg]
+    return cluster_markings(
+        xyz_m=points,
+        eps_m=0.35,
+        min_samples=4,
+        solid_min_length_m=12.0,
+        part_length_m=6.0,
+        max_width_m=0.8,
+        merge_gap_m=2.0,
+        merge_lateral_m=0.4,
+    )
+
+
+def test_dashes_stay_apart_and_a_long_line_is_split_into_solid_parts() -> None:
+    rng = np.random.default_rng(1)
+    dashes = [_line(rng, x, x + 6, 0.0, 150) for x in (0.0, 18.0, 36.0)]
+    solid = _line(rng, 0.0, 30.0, -3.75, 900)
+    markings, chains = _run(np.concatenate([*dashes, solid]))
+    dash = [m for m in markings if not m.solid]
+    parts = [m for m in markings if m.solid]
+    assert len(dash) == 3
+    assert all(abs(m.length_m - 6.0) < 0.3 for m in dash)
+    assert len(parts) == 5
+    assert len(chains) == 1
+    assert len(chains[0]) == 5
+    assert all(abs(m.direction[0]) > 0.99 for m in markings)
+
+
+def test_fragments_of_one_dash_are_merged_and_blobs_dropped() -> None:
+    rng = np.random.default_rng(2)
+    pieces = [_line(rng, x, x + 1.4, 0.0, 30) for x in (0.0, 2.2, 4.5)]
+    blob = np.stack([rng.uniform(20, 22, 300), rng.uniform(3, 5, 300), np.zeros(300)], axis=1)
+    markings, _ = _run(np.concatenate([*pieces, blob]))
+    assert len(markings) == 1
+    assert 5.5 < markings[0].length_m < 6.1

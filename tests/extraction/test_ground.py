@@ -1,0 +1,60 @@
+"""Step 2: RANSAC ground planes per distance window (paper III-C)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from lidar2xodr.extraction.ground import fit_ground, fit_plane_ransac, ground_mask
+
+
+def _crest(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    x = rng.uniform(0, 150, 30_000)
+    y = rng.uniform(-8, 8, x.size)
+    z = -((x - 75) ** 2) / 3000 + 0.025 * y + rng.normal(0, 0.01, x.size)
+    road = np.stack([x, y, z], axis=1)
+    rail = road[:800].copy()
+    rail[:, 2] += 0.6
+    return road, rail
+
+
+def _kwargs() -> dict[str, float | int]:
+    return {"iterations": 100, "inlier_m": 0.08, "subsample": 1500, "max_tilt_deg": 15.0}
+
+
+def test_windows_follow_a_crest_where_one_plane_cannot() -> None:
+    rng = np.random.default_rng(2)
+    road, rail = _crest(rng)
+    pts = np.concatenate([road, rail])
+    axis = np.array([1.0, 0.0, 0.0])
+    planes = fit_ground(xyz_m=pts, axis=axis, window_m=10.0, seed=0, **_kwargs())  # type: ignore[arg-type]
+    mask = ground_mask(xyz_m=pts, planes=planes, inlier_m=0.08)
+    assert mask[: road.shape[0]].mean() > 0.99
+    assert mask[road.shape[0] :].mean() < 0.01
+    single = fit_ground(xyz_m=pts, axis=axis, window_m=1000.0, seed=0, **_kwargs())  # type: ignore[arg-type]
+    assert np.sqrt(np.mean(single.height_above(road) ** 2)) > 0.3
+    assert np.sqrt(np.mean(planes.height_above(road) ** 2)) < 0.02
+
+
+def test_points_below_the_plane_are_kept() -> None:
+    rng = np.random.default_rng(3)
+    road, _ = _crest(rng)
+    ditch = road[:500] - np.array([0.0, 0.0, 1.0])
+    pts = np.concatenate([road, ditch])
+    planes = fit_ground(xyz_m=pts, axis=np.array([1.0, 0, 0]), window_m=10.0, seed=0, **_kwargs())  # type: ignore[arg-type]
+    assert ground_mask(xyz_m=ditch, planes=planes, inlier_m=0.08).all()
+
+
+def test_no_level_plane_raises() -> None:
+    rng = np.random.default_rng(4)
+    wall = np.stack([np.zeros(500), rng.uniform(0, 10, 500), rng.uniform(0, 3, 500)], axis=1)
+    assert (
+        fit_plane_ransac(
+            wall,
+            rng=rng,
+            **_kwargs(),  # type: ignore[arg-type]
+        )
+        is None
+    )
+    with pytest.raises(ValueError, match="no level ground plane"):
+        fit_ground(xyz_m=wall, axis=np.array([0.0, 1.0, 0.0]), window_m=10.0, seed=0, **_kwargs())  # type: ignore[arg-type]

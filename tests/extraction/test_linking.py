@@ -1,0 +1,68 @@
+"""Step 5: RANSAC line directions and the directed search (paper III-D)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lidar2xodr.extraction.linking import (
+    chains_from_successors,
+    fit_line_ransac,
+    link_markings,
+)
+
+
+def test_ransac_direction_ignores_outliers() -> None:
+    rng = np.random.default_rng(0)
+    t = rng.uniform(-3, 3, 100)
+    line = np.stack([t * np.cos(0.1), t * np.sin(0.1), 0.01 * t], axis=1)
+    outliers = rng.uniform(-3, 3, (30, 3))
+    d = fit_line_ransac(np.concatenate([line, outliers]), iterations=60, inlier_m=0.05, rng=rng)
+    assert d[0] > 0
+    np.testing.assert_allclose(d, [np.cos(0.1), np.sin(0.1), 0.01], atol=0.01)
+
+
+def _stripes(direction_error_rad: float) -> tuple[np.ndarray, np.ndarray]:
+    x = np.arange(0.0, 150.0, 18.0)
+    centres = np.concatenate(
+        [np.stack([x, np.full_like(x, y), np.zeros_like(x)], axis=1) for y in (1.875, -1.875)]
+    )
+    d = np.array([np.cos(direction_error_rad), np.sin(direction_error_rad), 0.0])
+    return centres, np.tile(d, (centres.shape[0], 1))
+
+
+def _link(centres: np.ndarray, dirs: np.ndarray) -> list[list[int]]:
+    succ = link_markings(
+        centres_m=centres,
+        directions=dirs,
+        successor=np.full(centres.shape[0], -1, dtype=np.int64),
+        step_m=3.0,
+        max_distance_m=27.0,
+        radius_m=1.875,
+        gamma=0.5,
+        lateral_m=0.5,
+        max_lateral_m=1.0,
+    )
+    return chains_from_successors(succ)
+
+
+def test_two_parallel_dashed_stripes_give_two_chains() -> None:
+    centres, dirs = _stripes(0.0)
+    chains = sorted(_link(centres, dirs), key=len)
+    assert [len(c) for c in chains] == [9, 9]
+    for chain in chains:
+        assert np.ptp(centres[chain, 1]) == 0.0
+
+
+def test_a_skewed_direction_still_prefers_the_own_stripe() -> None:
+    """Five degrees off: the neighbour's dash comes near the ball, the lateral rule keeps
+    the chain on its own stripe."""
+    centres, dirs = _stripes(np.radians(-5.0))
+    for chain in _link(centres, dirs):
+        assert np.ptp(centres[chain, 1]) == 0.0
+
+
+def test_a_missing_dash_breaks_the_chain() -> None:
+    centres, dirs = _stripes(0.0)
+    keep = np.ones(centres.shape[0], dtype=bool)
+    keep[4] = False
+    assert len(_link(centres[keep], dirs[keep])) == 3

@@ -1,0 +1,93 @@
+"""Step 8: border matching, robust resampling (paper III-G)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lidar2xodr.extraction.reference_line import (
+    BorderGroup,
+    assign_borders,
+    neighbour_votes,
+    offsets_to_reference,
+    robust_local_fit,
+)
+from lidar2xodr.model import MarkingClass
+
+
+def _group(offset: float, kind: MarkingClass, wide: bool | None) -> BorderGroup:
+    return BorderGroup((0,), offset, kind, wide, 10)
+
+
+def _assign(groups: list[BorderGroup], lanes: int | None = 3, votes=None):  # type: ignore[no-untyped-def]
+    return assign_borders(
+        groups=groups,
+        lanes=lanes,
+        max_lanes=5,
+        lane_width_m=3.75,
+        shoulder_m=2.5,
+        ground_extent_m=None,
+        votes=votes or [None] * len(groups),
+        max_misfit_m=0.8,
+        margin=1.0,
+    )
+
+
+def test_full_cross_section() -> None:
+    groups = [
+        _group(5.6, "solid", True),
+        _group(1.9, "dashed", False),
+        _group(-1.85, "dashed", False),
+        _group(-5.6, "solid", True),
+    ]
+    result = _assign(groups)
+    assert result.borders == (0, 1, 2, 3)
+    assert not result.ambiguous
+    inferred = _assign(groups, lanes=None)
+    assert inferred.lanes == 3
+    assert inferred.borders == (0, 1, 2, 3)
+
+
+def test_right_edge_and_a_dashed_line_left_of_it() -> None:
+    result = _assign([_group(1.9, "dashed", False), _group(-1.85, "solid", True)])
+    assert result.borders == (2, 3)
+    assert not result.ambiguous
+
+
+def test_one_separator_is_ambiguous_until_a_neighbour_votes() -> None:
+    groups = [_group(0.0, "dashed", False)]
+    guess = _assign(groups)
+    assert guess.ambiguous
+    assert "border assignment" in guess.reason
+    decided = _assign(groups, votes=[2])
+    assert decided.borders == (2,)
+    assert not decided.ambiguous
+
+
+def test_neighbour_votes_follow_the_continued_border() -> None:
+    x = np.arange(0.0, 50.0, 0.5)
+    borders = {b: np.stack([x, 1.875 - 3.75 * b + 0 * x, 0 * x], 1) for b in range(4)}
+    ours = np.array([[60.0, -1.9, 0.0], [78.0, -1.85, 0.0]])
+    far = np.array([[200.0, -1.9, 0.0]])
+    votes = neighbour_votes(
+        group_points_m=[ours, far], neighbour_borders_m=[borders], match_m=0.75, extend_m=25.0
+    )
+    assert votes == [1, None]
+
+
+def test_offsets_to_the_middle_of_lane_one() -> None:
+    np.testing.assert_allclose(
+        offsets_to_reference(np.array([3.75, 3.75, 3.5])), [-1.875, 1.875, 5.625, 9.125]
+    )
+
+
+def test_robust_fit_follows_a_drift_and_drops_outliers() -> None:
+    """The fit runs on offsets from the guide, which carries the curvature: what is left is
+    a slow drift (local-linear bias t'' h^2 / 6 = 3 mm here)."""
+    rng = np.random.default_rng(0)
+    s = np.sort(rng.uniform(0, 100, 2000))
+    y = 0.0005 * (s - 50) ** 2 + rng.normal(0, 0.02, s.size)
+    y[::50] += 2.0
+    stations = np.arange(0.0, 100.0, 0.5)
+    fit = robust_local_fit(s_m=s, values=y, stations_m=stations, half_window_m=6.0)
+    truth = 0.0005 * (stations - 50) ** 2
+    assert np.sqrt(np.mean((fit - truth)[10:-10] ** 2)) < 0.01

@@ -1,0 +1,45 @@
+"""Step 6: fusing chains through their end points (paper III-E)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lidar2xodr.extraction.refinement import refine_chains
+
+
+def _arc(radius_m: float, s: np.ndarray, t: float) -> np.ndarray:
+    r = radius_m - t
+    return np.stack([r * np.sin(s / radius_m), radius_m - r * np.cos(s / radius_m), 0 * s], 1)
+
+
+def _refine(chains: list[list[int]], centres: np.ndarray) -> list[list[int]]:
+    return refine_chains(
+        chains=chains,
+        centres_m=centres,
+        directions=np.tile([1.0, 0.0, 0.0], (centres.shape[0], 1)),
+        step_m=3.0,
+        max_distance_m=63.0,
+        radius_m=1.875,
+        absorb_lateral_m=0.4,
+        max_lateral_m=1.0,
+    )
+
+
+def test_two_missing_dashes_are_bridged_on_a_curve() -> None:
+    s = np.arange(0.0, 200.0, 18.0)
+    own = _arc(500.0, s, 0.0)
+    other = _arc(500.0, s, -3.75)
+    centres = np.concatenate([own, other])
+    n = s.size
+    gap = [0, 1, 2, 3, 4], [7, 8, 9, 10]  # dashes 5 and 6 missing: 54 m between centres
+    chains = [gap[0], gap[1], [n + k for k in range(6)], [n + k for k in range(6, n)]]
+    fused = sorted(_refine(chains, centres), key=lambda c: c[0])
+    assert fused == [[0, 1, 2, 3, 4, 7, 8, 9, 10], list(range(n, 2 * n))]
+
+
+def test_overlapping_fragments_of_one_line_are_absorbed() -> None:
+    x = np.arange(0.0, 100.0, 6.0)
+    line = np.stack([x, 0.02 * np.sin(x), 0 * x], axis=1)
+    chains = [list(range(0, x.size, 2)), list(range(1, x.size, 2))]
+    fused = _refine(chains, line)
+    assert fused == [list(range(x.size))]
