@@ -76,15 +76,15 @@ def test_ego_lane_changes_at_the_right_times(
 ) -> None:
     drive, tracks = replay
     ego = tracks["ego"]
+    ours = LaneLocator(read_opendrive(drive.xodr)).locate(ego[:, 1], ego[:, 2]).lane_id
+    truth = LaneLocator(read_opendrive(drive.truth)).locate(ego[:, 1], ego[:, 2]).lane_id
+    both = (ours != 0) & (truth != 0)  # where both maps have the ego on a lane
+    assert both.mean() > 0.9
+    t = ego[both, 0]
 
-    def change_times(locator: LaneLocator) -> np.ndarray:
-        lanes = locator.locate(ego[:, 1], ego[:, 2]).lane_id
-        valid = lanes != 0
-        t, lanes = ego[valid, 0], lanes[valid]
-        return t[1:][np.diff(lanes) != 0]
+    def change_times(lanes: np.ndarray) -> np.ndarray:
+        return t[1:][np.diff(lanes[both]) != 0]
 
-    ours = change_times(LaneLocator(read_opendrive(drive.xodr)))
-    truth = change_times(LaneLocator(read_opendrive(drive.truth)))
-    assert len(truth) >= 1  # the scenario changes lanes
-    assert len(ours) == len(truth)
-    assert np.max(np.abs(ours - truth)) <= 0.5
+    assert len(change_times(truth)) >= 1  # the scenario changes lanes
+    assert len(change_times(ours)) == len(change_times(truth))
+    assert np.max(np.abs(change_times(ours) - change_times(truth))) <= 0.5
