@@ -72,20 +72,26 @@ def test_gentle_accuracy_floors(built: Built) -> None:
 
 @pytest.mark.parametrize("name", ["gentle", "curvy"])
 def test_stripe_classes_right(built: Built, name: str) -> None:
+    """Classes of the stripes matched to a true border: measured ones (III-F) and those an
+    unknown stripe took from the national rules after lane matching (III-G)."""
     drive = built(name)
     truth = np.load(drive.sim / "ground_truth.npz")
     kind_of = dict(zip(truth["stripe_border"].tolist(), truth["stripe_kind"].tolist(), strict=True))
-    right = total = 0
+    right = total = from_rules = 0
     for segment_id in drive.workspace.segment_ids():
         result = drive.workspace.read_result(segment_id)
         if result is None:
             continue
+        from_rules += int(result.quality.get("classes_from_rules", 0))
         for stripe in result.stripes:
             if stripe.border_index in kind_of:
                 total += 1
                 right += stripe.kind == kind_of[stripe.border_index]
     assert total > 0
     assert right / total >= 0.98
+    measured = total - from_rules
+    assert measured >= 0.6 * total
+    assert (right - from_rules) / measured >= 0.98
 
 
 def test_worn_busy_converts_its_length(built: Built) -> None:

@@ -40,3 +40,15 @@ def test_split_solid_and_fragmented_solid() -> None:
 def test_too_few_markings_is_unknown() -> None:
     assert _classify([3.0, 2.0], [0, 18]) == "unknown"
     assert _classify([], []) == "unknown"
+
+
+def test_unknown_stripes_take_the_rule_of_their_border() -> None:
+    from lidar2xodr.extraction.classify import resolve_by_rules
+
+    assert resolve_by_rules("unknown", 0, lanes=3, edges_solid=True) == "solid"
+    assert resolve_by_rules("unknown", 3, lanes=3, edges_solid=True) == "solid"
+    assert resolve_by_rules("unknown", 2, lanes=3, edges_solid=True) == "dashed"
+    assert resolve_by_rules("unknown", None, lanes=3, edges_solid=True) == "unknown"
+    assert resolve_by_rules("unknown", 0, lanes=3, edges_solid=False) == "unknown"
+    # a measured class is never overridden, even when it contradicts the rule
+    assert resolve_by_rules("dashed", 0, lanes=3, edges_solid=True) == "dashed"

@@ -33,7 +33,7 @@ from lidar2xodr.config import ExtractionConfig, Profile
 from lidar2xodr.errors import SegmentError
 from lidar2xodr.extraction import accumulate as accumulate_step
 from lidar2xodr.extraction import reference_line as ref
-from lidar2xodr.extraction.classify import classify_stripe
+from lidar2xodr.extraction.classify import classify_stripe, resolve_by_rules
 from lidar2xodr.extraction.clustering import cluster_markings, marking_from_points
 from lidar2xodr.extraction.ground import GroundPlanes, fit_ground, ground_mask
 from lidar2xodr.extraction.linking import (
@@ -152,6 +152,12 @@ def run_extraction(
             params=params,
             neighbours=neighbours,
         )
+    final_kinds = [
+        resolve_by_rules(
+            kind, border, lanes=geometry.lanes, edges_solid=profile.markings.edges_solid
+        )
+        for kind, border in zip(kinds, geometry.stripe_borders, strict=True)
+    ]
     quality: dict[str, float | int | str] = {
         "points_used": int(xyz.shape[0]),
         "ground_points": int(xyz_g.shape[0]),
@@ -159,6 +165,7 @@ def run_extraction(
         "markings": len(markings),
         "stripes": len(chains),
         "stripes_matched": sum(b is not None for b in geometry.stripe_borders),
+        "classes_from_rules": sum(a != b for a, b in zip(kinds, final_kinds, strict=True)),
         "threshold_used": threshold,
         "residual_m": geometry.residual_m,
         "ambiguous": int(bool(geometry.reason)),
@@ -174,7 +181,7 @@ def run_extraction(
             border,
             _paint_width(markings, chain),
         )
-        for chain, kind, border in zip(chains, kinds, geometry.stripe_borders, strict=True)
+        for chain, kind, border in zip(chains, final_kinds, geometry.stripe_borders, strict=True)
     )
     origin = data.segment.origin
     result = SegmentResult(

@@ -113,3 +113,20 @@ def classify_stripe(
         if span > 2 * dash_length_m and float(lengths.sum()) > solid_coverage * span:
             return "solid"
     return "unknown"
+
+
+def resolve_by_rules(
+    kind: MarkingClass, border_index: int | None, *, lanes: int, edges_solid: bool
+) -> MarkingClass:
+    """Class of an ``unknown`` stripe once lane matching gave it a border (paper III-F, III-G).
+
+    The paper keeps unknown stripes for lane matching; once a stripe is matched, the national
+    rules say what it is: road edges (border 0 and border ``lanes``) are solid where the
+    profile says so, the borders between lanes are broken separators. A measured class is
+    never overridden.
+    """
+    if kind != "unknown" or border_index is None or lanes < 1:
+        return kind
+    if border_index in (0, lanes):
+        return "solid" if edges_solid else "unknown"
+    return "dashed" if 0 < border_index < lanes else "unknown"
