@@ -5,11 +5,14 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 
+import numpy as np
 import pytest
 
 from lidar2xodr.evaluation.checks import check_continuity, check_links
+from lidar2xodr.geometry import sample_plan_view
 from lidar2xodr.io.opendrive import (
     Connection,
+    Cubic,
     Junction,
     LaneLink,
     Line,
@@ -171,4 +174,44 @@ def test_reversed_contact_is_continuous() -> None:
     off = replace(two, plan_view=(Line(0.0, 150.0, 1.0, math.pi, 50.0),))
     assert check_continuity(replace(doc, roads=(one, off))) == [
         "road 1 end -> road 2 end: gap of 1000.0 mm to the next geometry"
+    ]
+
+
+def _sideways_doc(ramp_id: str, t_m: float) -> OpenDrive:
+    """Road 1 ends at junction 9; connecting road ``ramp_id`` continues its lane -2 and
+    starts ``t_m`` to the left of road 1's end (the inner border of lane -2 is at -3.75)."""
+    doc = two_road_doc()
+    one = replace(doc.roads[0], successor=RoadLink("junction", "9"))
+    x, y, hdg = (float(v[0]) for v in sample_plan_view(one.plan_view, np.array([one.length_m])))
+    section = one.lane_sections[0]
+    lane = replace(section.right[0], predecessor=-2, successor=None)
+    ramp = replace(
+        doc.roads[1],
+        id=ramp_id,
+        junction="9",
+        plan_view=(Line(0.0, x - math.sin(hdg) * t_m, y + math.cos(hdg) * t_m, hdg, 40.0),),
+        length_m=40.0,
+        lane_sections=(replace(section, right=(lane,)),),
+        predecessor=RoadLink("road", "1", "end"),
+    )
+    conn = Connection("0", "1", ramp_id, "start", (LaneLink(-2, -1),))
+    return replace(doc, roads=(one, ramp), junctions=(Junction("9", (conn,)),))
+
+
+@pytest.mark.parametrize("ramp_id", ["0", "2"])
+def test_sideways_connecting_road_is_checked_at_the_lane_it_continues(ramp_id: str) -> None:
+    """A ramp continuing lane -2 starts on the inner border of lane -2, not on road 1's
+    reference line; the link is checked whatever the ids (road 1 links to the junction)."""
+    assert check_links(_sideways_doc(ramp_id, -3.75)) == []
+    assert check_continuity(_sideways_doc(ramp_id, -3.75)) == []
+    assert check_continuity(_sideways_doc(ramp_id, 0.0)) == [
+        f"road {ramp_id} start -> road 1 end: gap of 3750.0 mm to the next geometry"
+    ]
+
+
+def test_lane_offset_jump_between_linked_roads_is_a_gap() -> None:
+    """Reference lines that meet but lanes that jump (laneOffset 0 -> 0.2 m) are a gap."""
+    doc = _with_road(two_road_doc(), 1, lane_offset=(Cubic(0.0, 0.2),))
+    assert check_continuity(doc) == [
+        "road 1 end -> road 2 start: gap of 200.0 mm to the next geometry"
     ]

@@ -117,20 +117,27 @@ def build(
     drop: tuple[str, ...] = (),
     shift_m: dict[str, float] | None = None,
     seed: int = 7,
+    ramp: str = "exit",
+    link_driven: bool = False,
 ) -> Scenario:
     """Segments and results of the known road; ``drop``: segment ids without result;
-    ``shift_m``: segment id -> lateral shift of its reference line (m, left positive)."""
+    ``shift_m``: segment id -> lateral shift of its reference line (m, left positive).
+
+    ``ramp``: link way 30 leaves ("exit") or joins ("entry") at node 103 (the edges carry the
+    matching ``connects_exit`` / ``connects_entry`` flag). ``link_driven``: way 30 was driven
+    too (one segment with a straight measured reference line of one lane)."""
     road = KnownRoad(truth_plan_view(), truth_z)
     nodes = _nodes(road, EDGES)
     exit_far = truth_xyz(np.array([300.0]), -40.0)[0]
     lat, lon = FRAME.to_latlon(exit_far[0] + 50, exit_far[1] - 80)
     nodes[999] = (float(lat), float(lon))
+    link_nodes = (103, 999) if ramp == "exit" else (999, 103)
     ways = {
         10: OsmWay(10, (100, 101, 102, 103), {"highway": "motorway", "lanes": "3"}),
         20: OsmWay(20, (103, 104, 105, 106, 107), {"highway": "motorway", "lanes": "3"}),
-        30: OsmWay(30, (103, 999), {"highway": "motorway_link", "lanes": "1"}),
+        30: OsmWay(30, link_nodes, {"highway": "motorway_link", "lanes": "1"}),
     }
-    return _assemble(
+    sc = _assemble(
         road,
         EDGES,
         nodes,
@@ -139,8 +146,38 @@ def build(
         noise_m=noise_m,
         drop=drop,
         shift_m=shift_m or {},
-        exit_edge=2,
+        exit_edge=2 if ramp == "exit" else -1,
+        entry_edge=3 if ramp == "entry" else -1,
     )
+    if link_driven:
+        _add_link_segment(sc, nodes, link_nodes)
+    return sc
+
+
+def _add_link_segment(
+    sc: Scenario, nodes: dict[int, tuple[float, float]], link_nodes: tuple[int, int]
+) -> None:
+    """A measured segment on link way 30: a straight line between its two nodes."""
+    (lat0, lon0), (lat1, lon1) = nodes[link_nodes[0]], nodes[link_nodes[1]]
+    x, y = FRAME.to_xy([lat0, lat1], [lon0, lon1])
+    length = float(np.hypot(x[1] - x[0], y[1] - y[0]))
+    u = np.linspace(0.0, 1.0, int(length / 0.5) + 1)[:, None]
+    z = float(truth_z(np.array([300.0]))[0])
+    ref = np.hstack([(1 - u) * [x[0], y[0]] + u * [x[1], y[1]], np.full_like(u, z)])
+    edge = OsmEdge(
+        30, 0, True, *link_nodes, lat0, lon0, lat1, lon1, "motorway_link", 1, False, False, "DE"
+    )
+    t0 = T0_NS + int(800.0 * 3e7)
+    seg = Segment(
+        edge.id,
+        edge,
+        (Pass("drive.bag", t0, t0 + int(length * 3e7)),),
+        length,
+        Transform("map", "segment", ref[0], np.array([0.0, 0.0, 0.0, 1.0])),
+        LANE_W + 2.0,
+    )
+    sc.segments.append(seg)
+    sc.results.append(SegmentResult(seg.id, ref, {}, np.full(1, 3.5), (), {"points": 1}))
 
 
 def build_long(
@@ -171,6 +208,7 @@ def build_long(
         drop=(),
         shift_m={},
         exit_edge=-1,
+        entry_edge=-1,
     )
 
 
@@ -199,6 +237,7 @@ def _assemble(
     drop: tuple[str, ...],
     shift_m: dict[str, float],
     exit_edge: int,
+    entry_edge: int = -1,
 ) -> Scenario:
     segments: list[Segment] = []
     results: list[SegmentResult] = []
@@ -221,6 +260,7 @@ def _assemble(
             False,
             False,
             "DE",
+            connects_entry=(k == entry_edge),
             connects_exit=(k == exit_edge),
         )
         edges.append(edge)

@@ -3,6 +3,18 @@
 The ASAM checker does not detect road or lane links to missing elements, and tools disagree
 on paramPoly3 curves whose ``length`` is not their arc length; these checks cover both. Each
 returns human-readable problems ("road 3: ..."), empty when the map is fine.
+
+Continuity of a road link means that the *linked lanes* meet. At the road's contact end the
+innermost lane that links to the other road (smallest |id|) is taken with the lane it links
+to; the point compared on each road is that lane's inner border (the border towards the
+centre lane: laneOffset plus the widths of the lanes inside it) on the end cross-section,
+placed in the map with :func:`lidar2xodr.geometry.road_xyz` (superelevation included), and
+compared in plan (x, y) and heading. Between roads whose lanes keep their ids and whose
+laneOffset is continuous this is the joint of the reference lines; a connecting road that
+branches off sideways (a ramp whose lane -1 continues lane -3 of the main road) must start on
+the main road's end cross-section at the inner border of the lane it branches from. Without
+lane links the reference lines are compared. A link is checked from the road that holds it;
+a pair of roads linked both ways is reported once.
 """
 
 from __future__ import annotations
@@ -13,7 +25,13 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from lidar2xodr.geometry import paramPoly3_arc_length, sample_geometry, sample_plan_view
+from lidar2xodr.geometry import (
+    lane_borders_t,
+    paramPoly3_arc_length,
+    road_xyz,
+    sample_geometry,
+    sample_plan_view,
+)
 from lidar2xodr.io.opendrive import (
     ContactPoint,
     Junction,
@@ -314,15 +332,47 @@ def _joint(
 def _link_continuity(
     road: Road, end: str, target: Road, link: RoadLink, *, pos_tol: float, hdg_tol: float
 ) -> Iterator[tuple[str, str]]:
-    """Road end vs the linked road's contact point; reported once per pair of roads."""
-    contact = link.contact_point or ("start" if end == "end" else "end")
-    if (road.id, end) > (target.id, contact):
-        return  # the other road reports this joint
-    here = sample_plan_view(road.plan_view, np.array([0.0 if end == "start" else road.length_m]))
-    there = sample_plan_view(
-        target.plan_view, np.array([0.0 if contact == "start" else target.length_m])
+    """Road end vs the linked road's contact point, at the linked lanes (module docstring);
+    a pair of roads that link each other is reported once."""
+    contact: ContactPoint = link.contact_point or ("start" if end == "end" else "end")
+    own_end: ContactPoint = "start" if end == "start" else "end"
+    back = target.predecessor if contact == "start" else target.successor
+    mutual = (
+        back is not None
+        and back.element_type == "road"
+        and back.element_id == road.id
+        and back.contact_point in (None, own_end)
     )
-    a = (float(here[0][0]), float(here[1][0]), float(here[2][0]))
-    b = (float(there[0][0]), float(there[1][0]), float(there[2][0]))
+    if mutual and (road.id, end) > (target.id, contact):
+        return  # the other road reports this joint
+    own_lane, other_lane = _linked_lane_pair(road, own_end)
+    a = _contact_pose(road, own_end, own_lane)
+    b = _contact_pose(target, contact, other_lane if own_lane is not None else None)
     where = f"road {road.id} {end} -> road {target.id} {contact}"
     yield from _joint(where, a, b, pos_tol, hdg_tol, reverse=end == contact)
+
+
+def _linked_lane_pair(road: Road, end: ContactPoint) -> tuple[int | None, int | None]:
+    """(own lane id, linked lane id) of the innermost lane linked at ``end``, or Nones."""
+    pairs = [
+        (lane.id, to)
+        for lane in _lanes(road, end)
+        if (to := lane.predecessor if end == "start" else lane.successor) is not None
+    ]
+    if not pairs:
+        return None, None
+    return min(pairs, key=lambda p: (abs(p[0]), p[0]))
+
+
+def _contact_pose(road: Road, end: ContactPoint, lane_id: int | None) -> tuple[float, float, float]:
+    """(x, y, hdg) at the road's end: the inner border of ``lane_id`` (None: reference line)."""
+    s = np.array([0.0 if end == "start" else road.length_m])
+    t = 0.0
+    if lane_id is not None and road.lane_sections:
+        borders = lane_borders_t(road, s)
+        inner = lane_id + 1 if lane_id < 0 else lane_id - 1
+        value = float(borders.get(inner, np.array([math.nan]))[0])
+        t = value if math.isfinite(value) else 0.0
+    xyz = road_xyz(road, s, np.array([t]))[0]
+    hdg = float(sample_plan_view(road.plan_view, s)[2][0])
+    return float(xyz[0]), float(xyz[1]), hdg

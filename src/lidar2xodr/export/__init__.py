@@ -370,8 +370,7 @@ def _junctions(
         ramp_id, tail_id = ids.next(), ids.next()
         ramp, tail, ramp_conn = ramp_roads(
             span.site,
-            m,
-            main_road=a.id,
+            a if span.site.kind == "exit" else b,
             ramp_id=ramp_id,
             tail_id=tail_id,
             junction_id=jid,

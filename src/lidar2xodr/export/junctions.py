@@ -7,19 +7,31 @@ the edges' ``connects_exit`` / ``connects_entry``), each one becomes a *default*
 - the main carriageway is cut at the node: incoming road A ends there, a short connecting
   road M (``junction_length_m`` of the fitted reference line, same lanes) leads to the
   outgoing road B;
-- the ramp starts at the node on the left border of the rightmost driving lane (the
-  reference line, the road width measured by the lanes, and the ramp size from the config):
-  a connecting road K with *spiral* geometry (curvature 0 -> -1/R for an exit, +1/R -> 0 for
-  an entry, R = ``ramp_radius_m``, length ``ramp_length_m``) whose one lane takes over the
-  rightmost lane's width and changes to the link lane width, and a placeholder ramp road P
-  (arc of radius R, ``ramp_tail_length_m``) outside the junction, linked to it;
+- the ramp branches off sideways from the rightmost driving lane (the reference line, the
+  road width measured by the lanes, and the ramp size from the config): a connecting road K
+  with *spiral* geometry (curvature 0 -> -1/R for an exit, +1/R -> 0 for an entry,
+  R = ``ramp_radius_m``, length ``ramp_length_m``) whose one lane takes over the rightmost
+  lane's width and changes to the link lane width, and a placeholder ramp road P (arc of
+  radius R, ``ramp_tail_length_m``) outside the junction, linked to it;
 - lane types: ``offRamp`` (exit) / ``onRamp`` (entry), which exist since OpenDRIVE 1.4, so a
   1.6 consumer reads the file unchanged; lane links in the junction connections.
-Links to driven link ways are not made (those ways are exported as roads of their own).
+
+Where K meets the main carriageway (its contact road: A's end for an exit, B's start for an
+entry) the *linked lanes* are continuous, not the reference lines: K's reference line (the
+inner border of its lane -1) starts / ends on the contact road's end cross-section at the
+inner border of the lane it links to (:func:`lidar2xodr.geometry.road_xyz` of that border,
+so superelevation and height are taken over), with the contact road's heading there. This is
+the rule :func:`lidar2xodr.evaluation.checks.check_continuity` applies to every road link
+(the innermost linked lane pair; reference lines where no lane is linked).
+
+Links to driven link ways are not made (those ways are exported as roads of their own), and
+no junction is made at a node whose link ways are all driven: the OSM edge flags
+``connects_exit`` / ``connects_entry`` only count at nodes where the network has no link way.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Literal
@@ -27,7 +39,7 @@ from typing import Literal
 import numpy as np
 
 from lidar2xodr.export.stitch import Chain
-from lidar2xodr.geometry import eval_cubics, lane_borders_t, sample_geometry
+from lidar2xodr.geometry import lane_borders_t, road_xyz, sample_geometry, sample_plan_view
 from lidar2xodr.io.opendrive import (
     Arc,
     Connection,
@@ -40,9 +52,11 @@ from lidar2xodr.io.opendrive import (
     RoadMark,
     Spiral,
 )
-from lidar2xodr.model import OsmNetwork
+from lidar2xodr.model import FloatArray, OsmNetwork
 
 RampKind = Literal["exit", "entry"]
+
+_OPEN_WIDTH_M = 0.01  # a lane narrower than this at the contact is faded out
 
 
 @dataclass(frozen=True, slots=True)
@@ -65,22 +79,32 @@ class RampGeometry:
 
 
 def find_ramps(chain: Chain, network: OsmNetwork, driven_ways: set[int]) -> list[RampSite]:
-    """Exits and entries at interior nodes of a chain (OSM link ways, edge flags)."""
+    """Exits and entries at interior nodes of a chain (OSM link ways, edge flags).
+
+    A link way that starts (ends) at a node between two pieces makes an exit (entry) there,
+    unless it is driven (``driven_ways``: exported as a road of its own). The edges'
+    ``connects_exit`` / ``connects_entry`` flags only make a site at nodes that no link way of
+    ``network`` touches (a network that lacks the link ways), so a driven link way never gets
+    a placeholder junction as well.
+    """
     starts: dict[int, list[int]] = {}
     ends: dict[int, list[int]] = {}
+    known: set[int] = set()  # nodes of any link way in the network, driven or not
     for way in network.ways.values():
-        if not way.tags.get("highway", "").endswith("_link") or way.id in driven_ways:
+        if not way.tags.get("highway", "").endswith("_link") or len(way.node_ids) < 2:
             continue
-        if len(way.node_ids) >= 2:
+        known.update(way.node_ids)
+        if way.id not in driven_ways:
             starts.setdefault(way.node_ids[0], []).append(way.id)
             ends.setdefault(way.node_ids[-1], []).append(way.id)
     sites: list[RampSite] = []
     for k in range(1, len(chain.pieces)):
         prev, cur = chain.pieces[k - 1].edge, chain.pieces[k].edge
         node = prev.to_node
-        if node in starts or prev.connects_exit:
+        flagged = node not in known
+        if node in starts or (flagged and prev.connects_exit):
             sites.append(RampSite(k, "exit", node, _lanes(network, starts.get(node))))
-        elif node in ends or cur.connects_entry:
+        elif node in ends or (flagged and cur.connects_entry):
             sites.append(RampSite(k, "entry", node, _lanes(network, ends.get(node))))
     return sites
 
@@ -92,16 +116,45 @@ def _lanes(network: OsmNetwork, ways: list[int] | None) -> int:
     return int(text) if text.isdigit() and int(text) > 0 else 1
 
 
-def _rightmost(section: LaneSection) -> Lane:
+def _rightmost(section: LaneSection, widths_m: Mapping[int, float]) -> Lane:
+    """The rightmost driving lane that is open (width > 0) at the contact."""
     driving = [ln for ln in section.right if ln.type == "driving"]
-    return min(driving, key=lambda ln: ln.id)
+    open_lanes = [ln for ln in driving if widths_m.get(ln.id, 0.0) > _OPEN_WIDTH_M]
+    return min(open_lanes or driving, key=lambda ln: ln.id)
+
+
+@dataclass(frozen=True, slots=True)
+class _Branch:
+    """Where a ramp meets its contact road: the inner border of ``lane`` at the contact end,
+    ``xyz`` (3,) map frame, ``hdg_rad`` the contact road's heading, ``width_m`` the lane's."""
+
+    lane: Lane
+    xyz: FloatArray
+    hdg_rad: float
+    width_m: float
+
+
+def _branch(contact: Road, at_end: bool) -> _Branch:
+    """The ramp's contact pose on ``contact`` (module docstring: lane continuity)."""
+    s = np.array([contact.length_m if at_end else 0.0])
+    section = contact.lane_sections[-1] if at_end else contact.lane_sections[0]
+    borders = lane_borders_t(contact, s)
+    widths = {
+        ln.id: float(borders[ln.id + 1][0] - borders[ln.id][0])
+        for ln in section.right
+        if ln.id + 1 in borders
+    }
+    lane = _rightmost(section, widths)
+    t_inner = float(borders[lane.id + 1][0])
+    xyz = road_xyz(contact, s, np.array([t_inner]))[0]
+    hdg = float(sample_plan_view(contact.plan_view, s)[2][0])
+    return _Branch(lane, np.asarray(xyz, dtype=np.float64), hdg, widths[lane.id])
 
 
 def ramp_roads(
     site: RampSite,
-    main: Road,
+    contact: Road,
     *,
-    main_road: str,
     ramp_id: str,
     tail_id: str,
     junction_id: str,
@@ -109,21 +162,15 @@ def ramp_roads(
 ) -> tuple[Road, Road, Connection]:
     """Connecting road K and placeholder road P of one ramp, and K's junction connection.
 
-    ``main``: the connecting road M of the main carriageway (its start is the exit node, its
-    end the entry node). ``main_road``: id of the incoming road A (exit) for the links.
+    ``contact``: the main carriageway road K links to: the incoming road A for an exit (K
+    starts at its end), the outgoing road B for an entry (K ends at its start). K meets it at
+    the inner border of its rightmost open driving lane (module docstring).
     """
     at_start = site.kind == "exit"
-    s = 0.0 if at_start else main.length_m
-    section = main.lane_sections[0] if at_start else main.lane_sections[-1]
-    lane = _rightmost(section)
-    borders = lane_borders_t(main, np.array([s - 1e-9 if not at_start else s]))
-    inner_id = lane.id + 1
-    t_inner = float(borders[inner_id][0])
-    w_main = float(borders[inner_id][0] - borders[lane.id][0])
-    x, y, hdg = (float(v[0]) for v in _pose(main, s))
-    nx, ny = -np.sin(hdg), np.cos(hdg)
-    x, y = x + nx * t_inner, y + ny * t_inner
-    z = float(eval_cubics(main.elevation, np.array([s]))[0])
+    branch = _branch(contact, at_end=at_start)
+    lane = branch.lane
+    x, y, z = (float(v) for v in branch.xyz)
+    hdg = branch.hdg_rad
     curv = 1.0 / geometry.radius_m
     if at_start:
         spiral = Spiral(0.0, x, y, hdg, geometry.length_m, 0.0, -curv)
@@ -136,6 +183,7 @@ def ramp_roads(
         tx, ty, th = _reverse_end(Arc(0.0, rx, ry, rh + np.pi, geometry.tail_length_m, -curv))
         tail_geom = Arc(0.0, tx, ty, th, geometry.tail_length_m, curv)
         lane_type = "onRamp"
+    w_main = branch.width_m
     w0, w1 = (w_main, geometry.lane_width_m) if at_start else (geometry.lane_width_m, w_main)
     edge = RoadMark(0.0, "solid", geometry.edge_width_m)
     k_lane = Lane(
@@ -152,8 +200,6 @@ def ramp_roads(
     p_lane = Lane(-1, lane_type, (Cubic(0.0, geometry.lane_width_m),), (edge,))
     p_section = LaneSection(0.0, Lane(0, "none", road_marks=(edge,)), (p_lane,))
     elevation = (Cubic(0.0, z),)
-    main_successor = main.successor
-    outgoing = main_successor.element_id if main_successor is not None else main_road
     ramp = Road(
         ramp_id,
         spiral.length_m,
@@ -162,13 +208,13 @@ def ramp_roads(
         name=f"{site.kind} ramp at node {site.node}",
         junction=junction_id,
         elevation=elevation,
-        predecessor=RoadLink("road", main_road, "end")
+        predecessor=RoadLink("road", contact.id, "end")
         if at_start
         else RoadLink("road", tail_id, "end"),
         successor=RoadLink("road", tail_id, "start")
         if at_start
-        else RoadLink("road", outgoing, "start"),
-        road_type=main.road_type,
+        else RoadLink("road", contact.id, "start"),
+        road_type=contact.road_type,
     )
     tail = Road(
         tail_id,
@@ -179,9 +225,9 @@ def ramp_roads(
         elevation=elevation,
         predecessor=RoadLink("junction", junction_id) if at_start else None,
         successor=None if at_start else RoadLink("junction", junction_id),
-        road_type=main.road_type,
+        road_type=contact.road_type,
     )
-    incoming = main_road if at_start else tail_id
+    incoming = contact.id if at_start else tail_id
     from_lane = lane.id if at_start else -1
     connection = Connection("", incoming, ramp_id, "start", (LaneLink(from_lane, -1),))
     return ramp, tail, connection
@@ -195,16 +241,10 @@ def main_connection(incoming: Road, connecting: Road) -> Connection:
     return Connection("", incoming.id, connecting.id, "start", links)
 
 
-def _pose(road: Road, s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    from lidar2xodr.geometry import sample_plan_view
-
-    return sample_plan_view(road.plan_view, np.array([s]))
-
-
 def _reverse_end(geom: Spiral | Arc) -> tuple[float, float, float]:
-    """End pose of a geometry driven backwards, turned forward again."""
+    """End pose of a geometry driven backwards, turned forward again (heading in [-pi, pi])."""
     x, y, h = sample_geometry(geom, np.array(geom.length_m))
-    return float(x), float(y), float(h) + np.pi
+    return float(x), float(y), math.remainder(float(h) + math.pi, 2 * math.pi)
 
 
 def _blend(w0: float, w1: float, length: float) -> Cubic:

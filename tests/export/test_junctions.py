@@ -1,0 +1,112 @@
+"""Ramp junctions (paper III-H): the ramp meets the lane it branches from, and a driven link
+way is a road of its own without a placeholder junction."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lidar2xodr.config import ExportConfig, Profile, load_profile
+from lidar2xodr.evaluation.asam_qc import run_asam_qc
+from lidar2xodr.evaluation.checks import check_continuity, check_links
+from lidar2xodr.export import export_map
+from lidar2xodr.geometry import lane_borders_t, road_xyz, sample_plan_view
+from lidar2xodr.io.opendrive import OpenDrive, Road, write_opendrive
+
+from .scenario import FRAME, LANE_W, Scenario, build
+
+
+@pytest.fixture(scope="module")
+def profile() -> Profile:
+    return load_profile("de_motorway")
+
+
+def _export(sc: Scenario, profile: Profile) -> OpenDrive:
+    return export_map(
+        sc.results, sc.segments, sc.network, frame=FRAME, profile=profile, params=ExportConfig()
+    )[0]
+
+
+def _pose(road: Road, s: float, t: float) -> tuple[float, float, float]:
+    xyz = road_xyz(road, np.array([s]), np.array([t]))[0]
+    return (
+        float(xyz[0]),
+        float(xyz[1]),
+        float(sample_plan_view(road.plan_view, np.array([s]))[2][0]),
+    )
+
+
+@pytest.mark.parametrize("kind", ["exit", "entry"])
+def test_ramp_meets_the_inner_border_of_the_lane_it_links(
+    kind: str, profile: Profile, tmp_path: Path
+) -> None:
+    doc = _export(build(ramp=kind), profile)
+    roads = {r.id: r for r in doc.roads}
+    (ramp,) = [r for r in doc.roads if r.name == f"{kind} ramp at node 103"]
+    at_start = kind == "exit"
+    link = ramp.predecessor if at_start else ramp.successor
+    assert link is not None
+    main = roads[link.element_id]
+    lane = ramp.lane_sections[0].right[0]
+    main_lane = lane.predecessor if at_start else lane.successor
+    assert main_lane == -3  # the rightmost of three lanes
+    s_main = main.length_m if at_start else 0.0
+    t_inner = float(lane_borders_t(main, np.array([s_main]))[main_lane + 1][0])
+    assert t_inner == pytest.approx(LANE_W / 2 - 2 * LANE_W, abs=0.05)
+    want = _pose(main, s_main, t_inner)
+    got = _pose(ramp, 0.0 if at_start else ramp.length_m, 0.0)
+    assert math.hypot(got[0] - want[0], got[1] - want[1]) < 1e-6
+    assert abs(math.remainder(got[2] - want[2], 2 * math.pi)) < 1e-6
+    # the elevation of the ramp is that of the lane border (superelevation included)
+    z = road_xyz(main, np.array([s_main]), np.array([t_inner]))[0][2]
+    assert ramp.elevation[0].a == pytest.approx(z, abs=1e-9)
+    assert check_links(doc) == []
+    assert check_continuity(doc, position_tol_m=1e-5, heading_tol_rad=1e-6) == []
+    path = tmp_path / f"{kind}.xodr"
+    write_opendrive(doc, path)
+    assert [i for i in run_asam_qc(path) if i.level in ("error", "warning")] == []
+
+
+def test_ramp_off_the_lane_border_fails_the_continuity_check(profile: Profile) -> None:
+    doc = _export(build(ramp="entry"), profile)
+    k = next(i for i, r in enumerate(doc.roads) if r.name == "entry ramp at node 103")
+    ramp = doc.roads[k]
+    spiral = ramp.plan_view[0]
+    moved = replace(ramp, plan_view=(replace(spiral, x_m=spiral.x_m + 0.01),))
+    roads = (*doc.roads[:k], moved, *doc.roads[k + 1 :])
+    assert ramp.successor is not None and ramp.predecessor is not None
+    assert check_continuity(replace(doc, roads=roads)) == [
+        f"road {ramp.id} end -> road {ramp.successor.element_id} start: gap of 10.0 mm to the "
+        "next geometry",
+        f"road {ramp.id} start -> road {ramp.predecessor.element_id} end: gap of 10.0 mm to the "
+        "next geometry",
+    ]
+
+
+@pytest.mark.parametrize("kind", ["exit", "entry"])
+def test_driven_link_way_is_a_road_without_placeholder_junction(
+    kind: str, profile: Profile
+) -> None:
+    sc = build(ramp=kind, link_driven=True)
+    assert any(s.edge.connects_exit or s.edge.connects_entry for s in sc.segments)
+    doc = _export(sc, profile)
+    assert doc.junctions == ()
+    assert [r.name for r in doc.roads if "ramp" in r.name] == []
+    assert "way 30" in [r.name for r in doc.roads]
+    assert all(r.junction == "-1" for r in doc.roads)
+    assert check_links(doc) == [] and check_continuity(doc) == []
+
+
+def test_edge_flags_make_a_junction_where_the_network_lacks_the_link_way(
+    profile: Profile,
+) -> None:
+    sc = build(ramp="entry")
+    ways = {k: w for k, w in sc.network.ways.items() if k != 30}
+    sc = replace(sc, network=replace(sc.network, ways=ways))
+    doc = _export(sc, profile)
+    assert [j.name for j in doc.junctions] == ["entry at node 103"]
+    assert check_links(doc) == [] and check_continuity(doc) == []
