@@ -71,6 +71,9 @@ class SegmentationConfig(_Frozen):
     pose_margin_s: float = 1.0
     default_lanes: int = 2
     default_link_lanes: int = 1
+    along_weight: float = 50.0
+    branch_penalty_m: float = 1000.0
+    branch_hops: int = 3
 
 
 class ExtractionConfig(_Frozen):

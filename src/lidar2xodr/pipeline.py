@@ -225,6 +225,9 @@ def _match(
         continuity_penalty_m=params.continuity_penalty_m,
         layer_penalty_m=params.layer_penalty_m,
         continuity_gap_s=params.continuity_gap_s,
+        along_weight=params.along_weight,
+        branch_penalty_m=params.branch_penalty_m,
+        branch_hops=params.branch_hops,
         road_classes=config.profile.road_classes,
     )
     log.info(

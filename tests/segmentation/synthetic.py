@@ -90,12 +90,16 @@ def latlon(x_m: float, y_m: float) -> tuple[float, float]:
     return float(lat), float(lon)
 
 
-def network() -> OsmNetwork:
-    """The crafted network as an OsmNetwork (edges forward in way order)."""
+WayPoints = dict[int, tuple[dict[str, str], list[tuple[int, float, float]]]]
+
+
+def network(crafted: WayPoints | None = None) -> OsmNetwork:
+    """The crafted network (``WAYS`` unless given) as an OsmNetwork, edges forward in way
+    order."""
     nodes: dict[int, tuple[float, float]] = {}
     ways: dict[int, OsmWay] = {}
     edges: list[OsmEdge] = []
-    for way_id, (tags, points) in WAYS.items():
+    for way_id, (tags, points) in (WAYS if crafted is None else crafted).items():
         for node, x, y in points:
             nodes[node] = latlon(x, y)
         ways[way_id] = OsmWay(way_id, tuple(n for n, _, _ in points), tags)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+from typing import TypedDict
 
 import numpy as np
 import pytest
@@ -16,7 +17,20 @@ from tests.segmentation.synthetic import FRAME, edge_index
 PARAMS = SegmentationConfig()
 
 
+class _Own(TypedDict, total=False):
+    """match_trajectory's keyword parameters that are not config fields."""
+
+    along_weight: float
+    branch_penalty_m: float
+
+
 def match(poses: PoseSeries, net: OsmNetwork, **changes: float) -> MatchResult:
+    """Match with the config defaults; ``changes`` to config fields or to ``_Own``."""
+    own = _Own()
+    if "along_weight" in changes:
+        own["along_weight"] = changes.pop("along_weight")
+    if "branch_penalty_m" in changes:
+        own["branch_penalty_m"] = changes.pop("branch_penalty_m")
     p = PARAMS.model_copy(update=changes)
     return match_trajectory(
         poses,
@@ -29,6 +43,7 @@ def match(poses: PoseSeries, net: OsmNetwork, **changes: float) -> MatchResult:
         continuity_penalty_m=p.continuity_penalty_m,
         layer_penalty_m=p.layer_penalty_m,
         continuity_gap_s=p.continuity_gap_s,
+        **own,
     )
 
 
@@ -145,3 +160,49 @@ def _fields(obj: object) -> dict[str, object]:
     from dataclasses import asdict
 
     return asdict(obj)  # type: ignore[call-overload,no-any-return]
+
+
+MOTORWAY = {"highway": "motorway", "oneway": "yes", "lanes": "3"}
+LINK = {"highway": "motorway_link", "oneway": "yes", "lanes": "1"}
+#: a straight motorway traced with node noise: nodes 2.5 m north and 1.5 m south of y = 0
+TRACED = {
+    1: (MOTORWAY, [(1, 0.0, 0.0), (2, 100.0, 2.5), (3, 160.0, -1.5), (4, 300.0, 0.0)]),
+}
+
+
+def test_edge_changes_where_the_vehicle_passes_the_shared_node() -> None:
+    """A lane 5 m right of the traced centre line: the true edge changes where each node is
+    abeam (its x), to the timestep; scores alone switch metres off (rule 3)."""
+    net = synthetic.network(TRACED)
+    poses, _ = synthetic.drive([(0.0, -5.0), (300.0, -5.0)], speed_mps=30.0)
+    x = poses.position_m[:, 0]
+    truth = np.select([x < 100.0, x < 160.0], [0, 1], 2)
+    np.testing.assert_array_equal(match(poses, net).edge_index, truth)
+    scores_only = match(poses, net, along_weight=0.0)
+    assert np.count_nonzero(scores_only.edge_index != truth) > 3
+
+
+DIVERGE = {
+    1: (MOTORWAY, [(1, 0.0, 0.0), (2, 300.0, 0.0), (3, 600.0, 0.0)]),
+    2: (LINK, [(2, 300.0, 0.0), (21, 360.0, -4.0), (22, 500.0, -40.0)]),
+}
+MERGE = {
+    1: (MOTORWAY, [(1, 0.0, 0.0), (2, 300.0, 0.0), (3, 600.0, 0.0)]),
+    2: (LINK, [(21, 100.0, -40.0), (22, 240.0, -4.0), (2, 300.0, 0.0)]),
+}
+
+
+@pytest.mark.parametrize("crafted", [DIVERGE, MERGE], ids=["exit", "entry"])
+def test_main_road_kept_where_a_link_edge_is_nearer(crafted: synthetic.WayPoints) -> None:
+    """Driving the right lane past an exit (or an entry), the link's first (last) edge runs
+    nearer than the main centre line for ~40 m; a change between two branches of one node
+    costs ``branch_penalty_m``, so the main road is kept (rule 4)."""
+    net = synthetic.network(crafted)
+    poses, _ = synthetic.drive([(0.0, -3.5), (600.0, -3.5)], noise_m=0.2, seed=4)
+    main = {edge_index(net, 1, 0), edge_index(net, 1, 1)}
+    strict = match(poses, net)
+    assert set(strict.edge_index.tolist()) == main
+    x = poses.position_m[:, 0]
+    np.testing.assert_array_equal(strict.edge_index, np.where(x < 300.0, *sorted(main)))
+    loose = match(poses, net, branch_penalty_m=PARAMS.continuity_penalty_m)
+    assert not set(loose.edge_index.tolist()) <= main

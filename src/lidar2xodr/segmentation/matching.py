@@ -9,7 +9,15 @@ per-timestep score but add what a driver knows, and decode the whole sequence at
    with the vehicle yaw within ``heading_tolerance_deg``. This removes the opposite
    carriageway (parallel, a few metres away) and roads crossing on an overpass.
 3. **Score** of a candidate at one timestep, in metres:
-   ``distance_weight * distance_m + heading_weight_m_per_rad * |heading error|``.
+   ``distance_weight * distance_m + heading_weight_m_per_rad * |heading error|
+   + along_weight * outside_m``. ``outside_m`` is how far the vehicle is, along its own
+   heading, before the edge's from node or past its to node: a node is *passed* when it is
+   abeam, i.e. its projection onto the vehicle's heading is behind the vehicle. The switch
+   from one edge to the next therefore happens where the vehicle passes their shared node,
+   not where two distance (or heading) scores happen to cross: with OSM nodes traced 1-3 m
+   off and a vehicle driving a lane ~5 m beside the mapped centre line, distance and heading
+   differences between two consecutive edges stay below a metre for several metres around
+   the node, while the vehicle heading is the road's own direction there.
 4. **Continuity**: moving from edge *a* at one timestep to edge *b* at the next is free when
    *b* is *a*, a successor of *a* (``b.from_node`` is ``a.to_node`` or the end of one of *a*'s
    successors, so a short edge may be skipped) or a predecessor of *a*
@@ -17,7 +25,12 @@ per-timestep score but add what a driver knows, and decode the whole sequence at
    ``continuity_penalty_m``, plus ``layer_penalty_m`` when the two edges lie on different
    levels: OSM ``layer`` (``bridge`` counts as +1 and ``tunnel`` as -1 where no layer is
    given). A vehicle only changes level along connected roads, so a shallow overpass that
-   passes the heading gate is still not taken.
+   passes the heading gate is still not taken. A change between two *branches* costs
+   ``branch_penalty_m`` instead: unconnected edges that come from one node (the main road
+   and an exit link after a diverge) or lead to one node (before a merge), each within
+   ``branch_hops`` edges. No vehicle does that, but right after a diverge the link's first
+   edge starts on the main road's centre line and can be the nearer line for tens of metres,
+   which ``continuity_penalty_m`` (a few timesteps of distance) would let through.
 5. **Decoding**: the sum of scores and transition costs is minimised over each run of
    consecutive timesteps with candidates (min-sum dynamic programming). Unlike a greedy
    choice, an early wrong pick at a diverge cannot lock the match onto the wrong branch.
@@ -108,12 +121,21 @@ def match_trajectory(
     continuity_penalty_m: float,
     layer_penalty_m: float = 10.0,
     continuity_gap_s: float = 1.0,
+    along_weight: float = 50.0,
+    branch_penalty_m: float = 1000.0,
+    branch_hops: int = 3,
     road_classes: Collection[str] | None = None,
 ) -> MatchResult:
     """Match every pose (map frame, see :mod:`lidar2xodr.geo`) to a directed OSM edge.
 
-    The rule is in the module docstring. ``road_classes`` limits the candidates to edges
-    with these ``highway`` values (all edges when None).
+    The rule is in the module docstring. ``along_weight``: score in metres per metre the
+    vehicle is outside an edge along its heading (rule 3); at 50, 2 cm outside weigh as
+    much as the heading term of a 6 degree kink between consecutive edges: the node
+    decides.
+    ``branch_penalty_m``: cost of a change between two branches of a diverge or merge at
+    most ``branch_hops`` edges away (rule 4); 1000 m is ~1 m nearer for 1000 timesteps.
+    ``road_classes`` limits the candidates to edges with these ``highway`` values (all
+    edges when None).
     """
     n = len(poses)
     candidates = _candidates(
@@ -124,10 +146,15 @@ def match_trajectory(
         heading_tolerance_rad=math.radians(heading_tolerance_deg),
         distance_weight=distance_weight,
         heading_weight_m_per_rad=heading_weight_m_per_rad,
+        along_weight=along_weight,
         road_classes=road_classes,
     )
     transitions = _Transitions(
-        network, continuity_penalty_m=continuity_penalty_m, layer_penalty_m=layer_penalty_m
+        network,
+        continuity_penalty_m=continuity_penalty_m,
+        layer_penalty_m=layer_penalty_m,
+        branch_penalty_m=branch_penalty_m,
+        branch_hops=branch_hops,
     )
     chosen = np.full(n, -1, dtype=np.int64)
     gap_ns = int(continuity_gap_s * 1e9)
@@ -172,6 +199,7 @@ def _candidates(
     heading_tolerance_rad: float,
     distance_weight: float,
     heading_weight_m_per_rad: float,
+    along_weight: float,
     road_classes: Collection[str] | None,
 ) -> _Candidates:
     n = len(poses)
@@ -190,16 +218,23 @@ def _candidates(
     pairs = tree.query(shapely.points(xy), predicate="dwithin", distance=radius_m)
     step, edge = pairs[0].astype(np.int64), usable[pairs[1]].astype(np.int64)
     distance = _point_segment_distance(xy[step], coords[edge])
+    yaw = yaw_of(poses.rotation_xyzw)[step]
     edge_heading = np.arctan2(coords[edge, 3] - coords[edge, 1], coords[edge, 2] - coords[edge, 0])
-    heading_error = _wrap(edge_heading - yaw_of(poses.rotation_xyzw)[step])
+    heading_error = _wrap(edge_heading - yaw)
     keep = (np.abs(heading_error) <= heading_tolerance_rad) & (distance <= radius_m)
-    step, edge, distance, heading_error = (
+    step, edge, distance, heading_error, yaw = (
         step[keep],
         edge[keep],
         distance[keep],
         heading_error[keep],
+        yaw[keep],
     )
-    cost = distance_weight * distance + heading_weight_m_per_rad * np.abs(heading_error)
+    outside = _outside_along_m(xy[step], yaw, coords[edge])
+    cost = (
+        distance_weight * distance
+        + heading_weight_m_per_rad * np.abs(heading_error)
+        + along_weight * outside
+    )
     order = np.lexsort((edge, step))
     step, edge, cost = step[order], edge[order], cost[order]
     offsets = np.zeros(n + 1, dtype=np.int64)
@@ -217,6 +252,18 @@ def _point_segment_distance(xy: FloatArray, segments: FloatArray) -> FloatArray:
     return np.asarray(np.hypot(*(xy - nearest).T), dtype=np.float64)
 
 
+def _outside_along_m(xy: FloatArray, yaw_rad: FloatArray, segments: FloatArray) -> FloatArray:
+    """How far points (M, 2) heading ``yaw_rad`` (M,) are outside segments (M, 4) along-track.
+
+    Each node is projected onto the vehicle's heading: a from node still ahead, or a to node
+    already behind, puts the vehicle outside the edge by that projected distance (rule 3).
+    """
+    heading = np.column_stack([np.cos(yaw_rad), np.sin(yaw_rad)])
+    from_ahead_m = np.einsum("ij,ij->i", segments[:, :2] - xy, heading)
+    to_ahead_m = np.einsum("ij,ij->i", segments[:, 2:] - xy, heading)
+    return np.asarray(np.maximum(from_ahead_m, 0.0) + np.maximum(-to_ahead_m, 0.0))
+
+
 def _wrap(angle_rad: FloatArray) -> FloatArray:
     return np.asarray(np.pi - np.mod(np.pi - angle_rad, 2 * np.pi), dtype=np.float64)
 
@@ -226,15 +273,26 @@ class _Transitions:
     """Cost of moving from one edge to another between consecutive timesteps (rule 4)."""
 
     def __init__(
-        self, network: OsmNetwork, *, continuity_penalty_m: float, layer_penalty_m: float
+        self,
+        network: OsmNetwork,
+        *,
+        continuity_penalty_m: float,
+        layer_penalty_m: float,
+        branch_penalty_m: float,
+        branch_hops: int,
     ) -> None:
         self._edges = network.edges
         self._penalty_m = continuity_penalty_m
         self._layer_penalty_m = layer_penalty_m
+        self._branch_penalty_m = branch_penalty_m
+        self._hops = branch_hops
         outgoing: dict[int, list[int]] = {}
+        incoming: dict[int, list[int]] = {}
         for e in network.edges:
             outgoing.setdefault(e.from_node, []).append(e.to_node)
+            incoming.setdefault(e.to_node, []).append(e.from_node)
         self._outgoing = outgoing
+        self._incoming = incoming
         self._cache: dict[tuple[int, int], float] = {}
         self._matrices: dict[tuple[bytes, bytes], FloatArray] = {}
 
@@ -253,7 +311,17 @@ class _Transitions:
         if eb.from_node in reachable or eb.to_node == ea.from_node:
             return 0.0
         layer = self._layer_penalty_m if edge_level(ea) != edge_level(eb) else 0.0
+        if self._branches(ea, eb):
+            return self._branch_penalty_m + layer
         return self._penalty_m + layer
+
+    def _branches(self, ea: OsmEdge, eb: OsmEdge) -> bool:
+        """Whether two unconnected edges share a node upstream or downstream (rule 4)."""
+        upstream_a = _within(ea.from_node, self._incoming, self._hops - 1)
+        if not upstream_a.isdisjoint(_within(eb.from_node, self._incoming, self._hops - 1)):
+            return True
+        downstream_a = _within(ea.to_node, self._outgoing, self._hops - 1)
+        return not downstream_a.isdisjoint(_within(eb.to_node, self._outgoing, self._hops - 1))
 
     def matrix(self, previous: IntArray, current: IntArray) -> FloatArray:
         """(K_prev, K_cur) transition costs, cached per pair of candidate sets."""
@@ -263,6 +331,15 @@ class _Transitions:
             cached = np.array([[self.cost(int(a), int(b)) for b in current] for a in previous])
             self._matrices[key] = cached
         return cached
+
+
+def _within(node: int, neighbours: dict[int, list[int]], hops: int) -> set[int]:
+    """``node`` and the nodes at most ``hops`` edges from it in one direction."""
+    found, frontier = {node}, [node]
+    for _ in range(hops):
+        frontier = [n for f in frontier for n in neighbours.get(f, ()) if n not in found]
+        found.update(frontier)
+    return found
 
 
 def _runs(candidates: _Candidates, time_ns: IntArray, gap_ns: int) -> list[tuple[int, int]]:
