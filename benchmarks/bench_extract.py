@@ -32,6 +32,8 @@ from lidar2xodr.extraction import run_extraction  # noqa: E402
 from lidar2xodr.extraction.accumulate import accumulate  # noqa: E402
 from lidar2xodr.extraction.ground import fit_ground, fit_plane_ransac  # noqa: E402
 
+FRAME_WINDOW = 5  # frames per plane in the per-frame-window alternative that was measured
+
 STEPS = (
     "accumulate",
     "ground",
@@ -125,9 +127,9 @@ def _frame_windows(
     far: np.ndarray,
     params: ExtractionConfig,
 ) -> tuple[str, float, float, float]:
-    """One plane per 0.5 s of frames (ground_window_frames = 5 frames of 100 ms)."""
+    """One plane per 0.5 s of frames (FRAME_WINDOW frames of 100 ms)."""
     rng = np.random.default_rng(0)
-    window_ns = params.ground_window_frames * 100_000_000
+    window_ns = FRAME_WINDOW * 100_000_000
     group = (time_ns - time_ns[0]) // window_ns
     h = np.full(xyz.shape[0], np.nan)
     for g in np.unique(group):
@@ -142,7 +144,7 @@ def _frame_windows(
         )
         if fit is not None:
             h[members] = np.einsum("nj,j->n", xyz[members], fit[0]) - fit[1]
-    name = f"frame window {params.ground_window_frames} frames"
+    name = f"frame window {FRAME_WINDOW} frames"
     ok = np.isfinite(h)
     return (name, *_stats(h[ok], asphalt[ok], far[ok]))
 

@@ -79,7 +79,6 @@ class SegmentationConfig(_Frozen):
 class ExtractionConfig(_Frozen):
     """Paper III-C to III-G; thresholds as fractions of diffuse reflectance (Livox 0-150)."""
 
-    ground_window_frames: int = 5
     ground_ransac_iterations: int = 100
     ground_inlier_m: float = 0.08
     reflectivity_threshold: float = 0.25
