@@ -454,12 +454,13 @@ def echo_run_summary(stats: Any) -> None:
 @main.command("export")
 @click.argument("workspace", type=existing_path)
 @click.option("--out", required=True, type=out_path, help="OpenDRIVE file to write.")
-def export_cmd(workspace: Path, out: Path) -> None:
+@click.option("--accuracy-m", type=float, help="Measured accuracy for the header's dataQuality.")
+def export_cmd(workspace: Path, out: Path, accuracy_m: float | None) -> None:
     """Re-export the map from a workspace without reprocessing (after manual correction)."""
     from lidar2xodr.pipeline import export_workspace
     from lidar2xodr.segmentation.workspace import Workspace
 
-    report = export_workspace(Workspace.open(workspace), out)
+    report = export_workspace(Workspace.open(workspace), out, accuracy_m=accuracy_m)
     click.echo(
         f"wrote {out}: {report.roads} roads, {report.junctions} junctions, "
         f"{report.converted_length_m:.0f} of {report.driven_length_m:.0f} m converted"

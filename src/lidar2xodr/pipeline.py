@@ -1022,6 +1022,8 @@ def run_demo(
         progress=progress,
     )
     evaluation = evaluate_maps(read_opendrive(xodr), read_opendrive(truth))
+    # now the accuracy is known: it goes into the map's header (dataQuality)
+    export_workspace(Workspace.open(out_dir / "workspace"), xodr, accuracy_m=evaluation.rmse_m)
     files = {
         "map": xodr,
         "scenario": xosc,
