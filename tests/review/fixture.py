@@ -6,10 +6,15 @@ at 25 m/s in the right lane. Each result's reference line is the middle of the l
 (``REF_OFFSET_M`` left of the OSM centre line) every 0.5 m, its borders and three stripes
 (left edge solid, centre dashed, right edge solid) at their exact offsets, heights rising
 1 %. Segment poses are in the map frame; stripes in the segment frame (origin = first pose).
+
+Segments listed in ``lidar`` get a synthetic LiDAR drive over the same lane instead
+(:mod:`tests.extraction.synth`, so that the extraction runs on them and the paper's Fig. 4 can
+be drawn); their stored result is still the exact one.
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +37,7 @@ from lidar2xodr.model import (
     Transform,
 )
 from lidar2xodr.segmentation.workspace import SegmentRecord, Workspace
+from tests.extraction import synth
 
 FRAME = LocalFrame(48.5, 9.2)
 WAY_ID = 7
@@ -46,6 +52,14 @@ START_NS = 1_700_000_000_000_000_000
 Z0_M = 300.0
 GRADE = 0.01
 STEP_M = 0.5
+QUALITY = {
+    "stripes": 3,
+    "threshold_used": 0.25,
+    "residual_m": 0.012,
+    "ambiguous": 0,
+    "classes_from_rules": 1,
+}
+LIDAR_POINTS_PER_S = 15_000.0
 EXTRINSIC = Transform(
     "base_link", "livox_frame", np.array([1.5, 0.0, 1.8]), np.array([0.0, 0.0, 0.0, 1.0])
 )
@@ -133,6 +147,24 @@ def segment_data(k: int, edge: OsmEdge) -> SegmentData:
     )
 
 
+def lidar_segment_data(k: int, edge: OsmEdge) -> SegmentData:
+    """A synthetic LiDAR drive (3-lane German motorway markings) over edge ``k``: its
+    reference (middle of lane 1) on this fixture's reference line, the ego one lane right."""
+    s0 = k * EDGE_M
+    start, heading = centre_line(np.array([s0]), REF_OFFSET_M)
+    road = synth.Road(
+        x0_m=float(start[0, 0]),
+        y0_m=float(start[0, 1]),
+        heading0_rad=float(heading[0]),
+        curvature_per_m=1.0 / (RADIUS_M - REF_OFFSET_M),
+        z0_m=float(start[0, 2]),
+        grade=GRADE,
+    )
+    scenario = synth.Scenario(road=road, length_m=EDGE_M, points_per_s=LIDAR_POINTS_PER_S)
+    data = synth.make_segment(scenario, segment_ids()[k])
+    return replace(data, segment=replace(data.segment, edge=edge))
+
+
 def result(data: SegmentData, status: SegmentStatus = SegmentStatus.DONE) -> SegmentResult:
     k = data.segment.edge.index
     s = np.arange(k * EDGE_M, (k + 1) * EDGE_M - 1e-9, STEP_M)
@@ -155,7 +187,7 @@ def result(data: SegmentData, status: SegmentStatus = SegmentStatus.DONE) -> Seg
         borders,
         np.array([LANE_M, LANE_M]),
         stripes,
-        {"stripes": 3, "residual_m": 0.0},
+        dict(QUALITY),
         status,
         "",
     )
@@ -166,15 +198,17 @@ def make_workspace(
     *,
     failed: tuple[int, ...] = (),
     flagged: tuple[int, ...] = (),
+    lidar: tuple[int, ...] = (),
 ) -> Workspace:
-    """The workspace; segments in ``failed`` have no result, ``flagged`` ones are flagged."""
+    """The workspace; segments in ``failed`` have no result, ``flagged`` ones are flagged,
+    ``lidar`` ones have a synthetic LiDAR drive (:func:`lidar_segment_data`)."""
     net = network()
     workspace = Workspace.create(
         path, config=load_config(profile="de_motorway"), frame=FRAME, network=net
     )
     records = []
     for k, edge in enumerate(net.edges):
-        data = segment_data(k, edge)
+        data = lidar_segment_data(k, edge) if k in lidar else segment_data(k, edge)
         workspace.write_segment_data(data)
         status = SegmentStatus.DONE
         reason = ""

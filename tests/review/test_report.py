@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import base64
 import io
+import logging
 import re
 import shutil
 import subprocess
@@ -15,7 +16,8 @@ from click.testing import CliRunner
 from PIL import Image
 
 from lidar2xodr.cli import main
-from lidar2xodr.errors import WorkspaceError
+from lidar2xodr.errors import InputError, WorkspaceError
+from lidar2xodr.review.overview import png_with_title
 from lidar2xodr.review.report import report
 from lidar2xodr.segmentation.workspace import Workspace
 from tests.review import fixture as fx
@@ -83,7 +85,15 @@ def _parse(text: str) -> _Page:
 
 @pytest.fixture
 def ws(tmp_path: Path) -> Workspace:
-    return fx.make_workspace(tmp_path / "ws", failed=(3,), flagged=(1,))
+    # the flagged segment has LiDAR data the extraction runs on; the failed one has not
+    return fx.make_workspace(tmp_path / "ws", failed=(3,), flagged=(1,), lidar=(1,))
+
+
+def _png(src: str) -> Image.Image:
+    assert src.startswith("data:image/png;base64,")
+    image = Image.open(io.BytesIO(base64.b64decode(src.split(",", 1)[1])))
+    assert image.format == "PNG"
+    return image
 
 
 def test_page_lists_every_segment_and_embeds_valid_pngs_only(ws: Workspace, tmp_path: Path) -> None:
@@ -100,9 +110,16 @@ def test_page_lists_every_segment_and_embeds_valid_pngs_only(ws: Workspace, tmp_
         "reason",
         "flags",
         "stripes",
+        "threshold_used",
+        "residual_m",
+        "ambiguous",
+        "classes_from_rules",
         "time_s",
     ]
     assert [r[0] for r in rows[1:]] == IDS
+    # quality figures of the stored results; none for the failed segment (no result)
+    assert rows[1][6:11] == ["3", "0.250", "0.012", "0", "1"]
+    assert rows[4][6:11] == ["0", "", "", "", ""]
     assert [r[3] for r in rows[1:]] == ["done", "flagged", "done", "failed"]
     assert rows[4][4].startswith("no marking found")
     assert rows[2][5] == "lateral offset +0.30 m to the next"
@@ -111,14 +128,48 @@ def test_page_lists_every_segment_and_embeds_valid_pngs_only(ws: Workspace, tmp_
     assert "Content-Security-Policy" in text
     assert len(page.images) == 3  # overview + the flagged and the failed segment
     for src in page.images:
-        assert src.startswith("data:image/png;base64,")
-        image = Image.open(io.BytesIO(base64.b64decode(src.split(",", 1)[1])))
-        image.verify()
-        assert image.format == "PNG"
+        _png(src).verify()
+    # the flagged segment's figure is the paper's Fig. 4 of `lidar2xodr segment-plot`; the
+    # failed one (extraction stops before any marking) shows its marking candidates
+    titles = [_png(src).info.get("Title") for src in page.images]
+    assert titles == [
+        "lidar2xodr overview: ws",
+        f"lidar2xodr segment-plot {IDS[1]}",
+        f"lidar2xodr marking candidates {IDS[3]}",
+    ]
     captions = " ".join(page.captions)
     assert f"segment {IDS[1]}" in captions and f"segment {IDS[3]}" in captions
     assert "accuracy" not in page.tables
     assert not list(out.parent.glob(".*.tmp"))  # atomic: no temporary file left
+
+
+def test_segments_without_a_plot_are_left_out_with_a_warning(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    # flagged, but its (fixture) data is no drive the extraction can rerun; failed, no data
+    ws = fx.make_workspace(tmp_path / "ws", failed=(3,), flagged=(1,))
+    (ws.path / "segments" / f"{IDS[3]}.npz").unlink()
+    out = tmp_path / "report.html"
+    with caplog.at_level(logging.WARNING, logger="lidar2xodr.review.report"):
+        report(ws, out)
+    page = _parse(out.read_text(encoding="utf-8"))
+    assert len(page.images) == 1  # the overview only
+    assert "<h2>Failed and flagged segments</h2>" not in out.read_text(encoding="utf-8")
+    warnings = [r.getMessage() for r in caplog.records]
+    assert any(f"no plot for segment {IDS[1]}" in m and "ground plane" in m for m in warnings)
+    assert any(f"no plot for segment {IDS[3]}" in m for m in warnings)
+
+
+def test_png_title_entry_and_its_error() -> None:
+    buffer = io.BytesIO()
+    Image.new("RGB", (3, 2), "white").save(buffer, format="PNG")
+    titled = png_with_title(buffer.getvalue(), "lidar2xodr segment-plot a:b")
+    image = Image.open(io.BytesIO(titled))
+    image.load()  # Pillow checks the CRC of every chunk
+    assert image.info["Title"] == "lidar2xodr segment-plot a:b"
+    assert image.size == (3, 2)
+    with pytest.raises(InputError, match=r"not a PNG image \(starts with b'GIF89a"):
+        png_with_title(b"GIF89a" + bytes(20), "x")
 
 
 def test_accuracy_table_against_a_reference(ws: Workspace, tmp_path: Path) -> None:

@@ -1,4 +1,4 @@
-"""Pictures for the run report: the overview and a simple per-segment plot (paper III-B, IV).
+"""Pictures for the run report: the overview and the plot of a failed segment (paper III-B, IV).
 
 The overview is a top view in the map frame: the OSM ways (grey), the drive trajectory from the
 segments' poses (thin blue), and every segment's reference line coloured by its status; a
@@ -14,6 +14,7 @@ from __future__ import annotations
 import io
 import logging
 import zipfile
+import zlib
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -22,6 +23,7 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from lidar2xodr.errors import InputError
 from lidar2xodr.geo import interpolate_poses
 from lidar2xodr.model import (
     FloatArray,
@@ -44,6 +46,7 @@ STATUS_COLOURS: Mapping[SegmentStatus, str] = {
 }
 _DPI = 100
 _MAX_PLOT_POINTS = 200_000
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 
 def read_poses(workspace: Workspace, segment_id: str) -> PoseSeries | None:
@@ -62,11 +65,27 @@ def read_poses(workspace: Workspace, segment_id: str) -> PoseSeries | None:
         return None
 
 
-def to_png(fig: Figure) -> bytes:
+def to_png(fig: Figure, *, title: str) -> bytes:
+    """The figure as PNG bytes with ``title`` as the PNG "Title" text entry."""
     buffer = io.BytesIO()
     FigureCanvasAgg(fig)
-    fig.savefig(buffer, format="png")
+    fig.savefig(buffer, format="png", metadata={"Title": title})
     return buffer.getvalue()
+
+
+def png_with_title(png: bytes, title: str) -> bytes:
+    """``png`` with a "Title" text chunk (``tEXt``, Latin-1) right after its header chunk.
+
+    The PNG specification (W3C, section 11.3.4) allows text chunks anywhere between the
+    header (IHDR) and the image end; every chunk is length, type, data and a CRC-32 of type
+    and data.
+    """
+    if png[:8] != _PNG_SIGNATURE or png[12:16] != b"IHDR":
+        raise InputError(f"not a PNG image (starts with {png[:16]!r}); cannot set its title")
+    header_end = 8 + 12 + int.from_bytes(png[8:12], "big")
+    body = b"tEXt" + b"Title\0" + title.encode("latin-1", errors="replace")
+    chunk = (len(body) - 4).to_bytes(4, "big") + body + zlib.crc32(body).to_bytes(4, "big")
+    return png[:header_end] + chunk + png[header_end:]
 
 
 def overview_png(
@@ -99,7 +118,7 @@ def overview_png(
     ax.set_ylabel("y north (m, map frame)")
     ax.set_title(f"{workspace.path.name}: {len(records)} segments")
     fig.tight_layout()
-    return to_png(fig)
+    return to_png(fig, title=f"lidar2xodr overview: {workspace.path.name}")
 
 
 def _draw_ways(ax: Axes, workspace: Workspace) -> None:
@@ -128,41 +147,35 @@ def _legend(ax: Axes, with_map: bool) -> None:
 
 
 def simple_segment_png(
-    data: SegmentData,
-    result: SegmentResult | None,
-    *,
-    threshold: float,
-    diffuse_scale: float,
+    data: SegmentData, *, min_intensity: float, why: str, png_title: str
 ) -> bytes:
-    """Marking candidates (reflectivity >= threshold), trajectory and, when there is a result,
-    its reference line and stripes; axes relative to the segment origin (map orientation).
-
-    Used for segments whose extraction produced nothing to draw (paper III-C: a failed
-    segment still shows what the LiDAR saw).
+    """Marking candidates (intensity >= ``min_intensity``) and the trajectory of a segment
+    whose extraction stopped before the paper's Fig. 4 could be drawn (paper III-C: a failed
+    segment still shows what the LiDAR saw); axes relative to the segment origin (map
+    orientation). ``why`` (the extraction error) goes into the axes title, ``png_title`` into
+    the PNG "Title" entry.
     """
     origin = data.segment.origin.translation_m
     fig = Figure(figsize=(10, 5), dpi=_DPI)
     ax = fig.add_subplot()
-    marks = _marking_points_map(data, threshold * diffuse_scale)
+    marks = _marking_points_map(data, min_intensity)
     if len(marks):
         ax.scatter(
-            marks[:, 0] - origin[0], marks[:, 1] - origin[1], s=1, c="#444444", label="markings"
+            marks[:, 0] - origin[0], marks[:, 1] - origin[1], s=1, c="#444444", label="candidates"
         )
     path = data.poses.position_m
     ax.plot(path[:, 0] - origin[0], path[:, 1] - origin[1], color="#6baed6", label="trajectory")
-    if result is not None and len(result.reference_m):
-        ref = result.reference_m
-        ax.plot(ref[:, 0] - origin[0], ref[:, 1] - origin[1], color="#d62728", label="reference")
-        for stripe in result.stripes:
-            centres = data.segment.origin.apply(stripe.centres_m)
-            ax.plot(centres[:, 0] - origin[0], centres[:, 1] - origin[1], ".-", lw=0.8)
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x east from segment origin (m)")
     ax.set_ylabel("y north from segment origin (m)")
-    ax.set_title(f"segment {data.segment.id}: {len(marks)} marking candidates")
+    ax.set_title(
+        f"segment {data.segment.id}: {len(marks)} points >= {min_intensity:.1f} reflectivity; "
+        f"no Fig. 4: {why}",
+        fontsize="small",
+    )
     ax.legend(loc="best", fontsize="small")
     fig.tight_layout()
-    return to_png(fig)
+    return to_png(fig, title=png_title)
 
 
 def _marking_points_map(data: SegmentData, min_intensity: float) -> FloatArray:

@@ -7,7 +7,9 @@ The page shows what happened so that a person can decide which segment to fix:
 - the run table (one row per segment of the manifest; table id ``segments``),
 - the accuracy table against a reference map when one is given (paper IV, Table I; id
   ``accuracy``),
-- the diagnostic plot of every failed or flagged segment (paper Fig. 4).
+- the diagnostic plot of every failed or flagged segment: the paper's Fig. 4 as
+  ``lidar2xodr segment-plot`` draws it, or, for a failed segment whose extraction stops before
+  any marking, its marking candidates and trajectory.
 
 Images are embedded as data URIs; the page has no script and its Content-Security-Policy
 forbids any request, so it works offline (:mod:`lidar2xodr.review.html`).
@@ -25,16 +27,30 @@ import numpy as np
 from pyproj import CRS, Transformer
 from pyproj.exceptions import CRSError
 
-from lidar2xodr.errors import InputError, OpenDriveError, WorkspaceError
+from lidar2xodr.errors import InputError, OpenDriveError, SegmentError, WorkspaceError
 from lidar2xodr.io.opendrive import OpenDrive
 from lidar2xodr.model import FloatArray, SegmentResult, SegmentStatus
 from lidar2xodr.review.html import Table, render_page
-from lidar2xodr.review.overview import overview_png, simple_segment_png
+from lidar2xodr.review.overview import overview_png, png_with_title, simple_segment_png
 from lidar2xodr.segmentation.workspace import SegmentRecord, Workspace, atomic_write_bytes
 
 log = logging.getLogger(__name__)
 
-RUN_HEADER = ("segment", "way", "length_m", "status", "reason", "flags", "stripes", "time_s")
+# quality figures of the stored result that matter for review (extraction.run_extraction)
+QUALITY_COLUMNS = ("threshold_used", "residual_m", "ambiguous", "classes_from_rules")
+RUN_HEADER = (
+    "segment",
+    "way",
+    "length_m",
+    "status",
+    "reason",
+    "flags",
+    "stripes",
+    *QUALITY_COLUMNS,
+    "time_s",
+)
+SEGMENT_PLOT_TITLE = "lidar2xodr segment-plot {segment_id}"
+CANDIDATES_TITLE = "lidar2xodr marking candidates {segment_id}"
 REVIEW_STATUSES = frozenset({SegmentStatus.FAILED, SegmentStatus.FLAGGED})
 _ACCURACY_FIGURES = (
     ("rmse_m", "RMSE of the reference line (m)"),
@@ -71,7 +87,7 @@ def report(
     records = list(workspace.manifest().values())
     results = _results(workspace, records)
     map_lines = map_lines_m(workspace, xodr) if xodr is not None else []
-    tables = [run_table(records)]
+    tables = [run_table(records, results)]
     if reference is not None:
         tables.append(accuracy_table(workspace, reference=reference, xodr=xodr))
     page = render_page(
@@ -81,7 +97,7 @@ def report(
             workspace, records=records, results=results, map_lines_m=map_lines
         ),
         tables=tables,
-        figures=review_figures(workspace, records, results),
+        figures=review_figures(workspace, records),
     )
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -109,21 +125,31 @@ def _intro(records: Sequence[SegmentRecord]) -> str:
 _UNCONVERTED = frozenset({SegmentStatus.FAILED, SegmentStatus.PENDING})
 
 
-def run_table(records: Sequence[SegmentRecord]) -> Table:
-    """One row per manifest record, rows classed by status (the page colours them)."""
-    rows = [
-        (
-            r.id,
-            r.way_id,
-            r.length_m,
-            str(r.status),
-            r.reason,
-            "; ".join(r.flags),
-            r.stripes,
-            r.time_s,
+def run_table(records: Sequence[SegmentRecord], results: Mapping[str, SegmentResult]) -> Table:
+    """One row per manifest record, rows classed by status (the page colours them).
+
+    ``stripes`` is the manifest's count of stripes found; the :data:`QUALITY_COLUMNS` come from
+    the stored result's quality (empty when it has no such figure or there is no result).
+    """
+    rows: list[list[object]] = []
+    for r in records:
+        result = results.get(r.id)
+        quality = result.quality if result is not None else {}
+        figures = [quality.get(key, "") for key in QUALITY_COLUMNS]
+        flags = "; ".join(r.flags)
+        rows.append(
+            [
+                r.id,
+                r.way_id,
+                r.length_m,
+                str(r.status),
+                r.reason,
+                flags,
+                r.stripes,
+                *figures,
+                r.time_s,
+            ]
         )
-        for r in records
-    ]
     return Table(
         "Segments", RUN_HEADER, rows, [str(r.status) for r in records], table_id="segments"
     )
@@ -208,20 +234,19 @@ class _Identity:
         return x, y
 
 
-def review_figures(
-    workspace: Workspace,
-    records: Sequence[SegmentRecord],
-    results: Mapping[str, SegmentResult],
-) -> dict[str, bytes]:
-    """Caption -> PNG of the diagnostic plot of every failed or flagged segment."""
+def review_figures(workspace: Workspace, records: Sequence[SegmentRecord]) -> dict[str, bytes]:
+    """Caption -> PNG of the diagnostic plot of every failed or flagged segment.
+
+    A segment whose plot cannot be made (no data, or a flagged segment whose extraction no
+    longer runs) is left out with a warning.
+    """
     figures: dict[str, bytes] = {}
     for record in records:
         if record.status not in REVIEW_STATUSES:
             continue
-        caption = _caption(record)
         try:
-            figures[caption] = segment_png(workspace, record.id, results.get(record.id))
-        except (WorkspaceError, InputError) as err:
+            figures[_caption(record)] = segment_png(workspace, record)
+        except (WorkspaceError, InputError, SegmentError) as err:
             log.warning("%s: no plot for segment %s: %s", workspace.path, record.id, err)
     return figures
 
@@ -235,14 +260,39 @@ def _caption(record: SegmentRecord) -> str:
     return text
 
 
-def segment_png(workspace: Workspace, segment_id: str, result: SegmentResult | None) -> bytes:
-    """The segment's diagnostic plot (paper Fig. 4); without a result, marking candidates and
-    trajectory only."""
+def segment_png(workspace: Workspace, record: SegmentRecord) -> bytes:
+    """The segment's diagnostic plot as PNG bytes (PNG "Title" entry names the kind of plot).
+
+    This is the paper's Fig. 4 exactly as ``lidar2xodr segment-plot`` draws it
+    (:func:`lidar2xodr.extraction.plot.plot_workspace_segment`: the extraction is rerun for
+    its intermediate results, the stripes drawn are the stored result's). Only a failed
+    segment whose extraction stops before any marking (:class:`SegmentError`, paper III-C)
+    gets the marking candidates at the lowest threshold tried and its trajectory instead.
+    """
+    from lidar2xodr.extraction.plot import plot_workspace_segment
+
+    with tempfile.TemporaryDirectory(prefix="lidar2xodr-report-") as tmp:
+        try:
+            path = plot_workspace_segment(
+                workspace.path, record.id, out_path=Path(tmp) / "segment.png"
+            )
+        except SegmentError as err:
+            if record.status != SegmentStatus.FAILED:
+                raise
+            log.info("%s: segment %s: no Fig. 4 (%s)", workspace.path, record.id, err)
+            return _candidates_png(workspace, record.id, why=str(err))
+        png = path.read_bytes()
+    return png_with_title(png, SEGMENT_PLOT_TITLE.format(segment_id=record.id))
+
+
+def _candidates_png(workspace: Workspace, segment_id: str, *, why: str) -> bytes:
+    from lidar2xodr.extraction.markings import reflectivity_value
+
     params = workspace.config.extraction
-    data = workspace.read_segment_data(segment_id)
+    lowest = min(params.reflectivity_threshold, params.reflectivity_retry_threshold)
     return simple_segment_png(
-        data,
-        result,
-        threshold=params.reflectivity_threshold,
-        diffuse_scale=params.diffuse_scale,
+        workspace.read_segment_data(segment_id),
+        min_intensity=reflectivity_value(lowest, diffuse_scale=params.diffuse_scale),
+        why=why,
+        png_title=CANDIDATES_TITLE.format(segment_id=segment_id),
     )
