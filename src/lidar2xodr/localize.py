@@ -16,6 +16,8 @@ from lidar2xodr.geometry import lane_borders_t, sample_plan_view
 from lidar2xodr.io.opendrive import OpenDrive, Road
 from lidar2xodr.model import FloatArray, IntArray
 
+_END_TOLERANCE_M = 0.05
+
 
 @dataclass(frozen=True, slots=True)
 class LanePositions:
@@ -72,8 +74,9 @@ class LaneLocator:
         road = self._roads[road_index]
         s0 = float(self._s[nearest[self._owner[nearest] == road_index][0]])
         s, t = _project(road, point, s0)
-        if not 0.0 <= s <= road.length_m:
-            return None
+        if not -_END_TOLERANCE_M <= s <= road.length_m + _END_TOLERANCE_M:
+            return None  # beyond the road's ends: not on this road
+        s = min(max(s, 0.0), road.length_m)
         lane, offset = _lane_at(road, s, t)
         if lane == 0:
             return None
@@ -81,16 +84,22 @@ class LaneLocator:
 
 
 def _project(road: Road, point: FloatArray, s0: float) -> tuple[float, float]:
-    """Foot point of ``point`` on the reference line by Newton steps from s0."""
+    """Foot point of ``point`` on the reference line by Newton steps from s0.
+
+    The returned s may lie outside [0, length] (the point is beyond an end of the road);
+    t is then measured from the end's cross-section.
+    """
     s = s0
-    for _ in range(4):
-        x, y, hdg = sample_plan_view(road.plan_view, np.array([s]))
+    end = s0
+    for _ in range(6):
+        end = float(np.clip(s, 0.0, road.length_m))
+        x, y, hdg = sample_plan_view(road.plan_view, np.array([end]))
         dx, dy = point[0] - x[0], point[1] - y[0]
         along = dx * np.cos(hdg[0]) + dy * np.sin(hdg[0])
-        s = float(np.clip(s + along, 0.0, road.length_m))
-        if abs(along) < 1e-4:
+        s = end + along
+        if abs(along) < 1e-4 or not 0.0 <= s <= road.length_m:
             break
-    x, y, hdg = sample_plan_view(road.plan_view, np.array([s]))
+    x, y, hdg = sample_plan_view(road.plan_view, np.array([end]))
     t = -(point[0] - x[0]) * np.sin(hdg[0]) + (point[1] - y[0]) * np.cos(hdg[0])
     return s, float(t)
 
