@@ -9,6 +9,7 @@ import pytest
 from lxml import etree
 
 from lidar2xodr.evaluation.asam_qc import QcError, run_asam_qc
+from lidar2xodr.geo import LocalFrame
 from lidar2xodr.io.opendrive import read_opendrive
 from lidar2xodr.localize import LaneLocator
 
@@ -29,6 +30,14 @@ def _tracks(xosc: etree._ElementTree) -> dict[str, np.ndarray]:
         ]
         tracks[name] = np.array(rows)
     return tracks
+
+
+def _in_truth_frame(drive: BuiltDrive, xy: np.ndarray) -> np.ndarray:
+    """Our map-frame positions in the ground truth's frame (through WGS84)."""
+    ours = LocalFrame.from_proj_string(read_opendrive(drive.xodr).header.geo_reference)
+    truth = LocalFrame.from_proj_string(read_opendrive(drive.truth).header.geo_reference)
+    lat, lon = ours.to_latlon(xy[:, 0], xy[:, 1])
+    return np.column_stack(truth.to_xy(lat, lon))
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +69,8 @@ def test_vehicles_land_in_the_same_lanes(
     same, offsets = [], []
     for track in tracks.values():
         a = ours.locate(track[:, 1], track[:, 2])
-        b = truth.locate(track[:, 1], track[:, 2])
+        in_truth = _in_truth_frame(drive, track[:, 1:3])
+        b = truth.locate(in_truth[:, 0], in_truth[:, 1])
         on_both = (a.lane_id != 0) & (b.lane_id != 0)
         same.append((a.lane_id == b.lane_id)[on_both])
         offsets.append((a.offset_in_lane_m - b.offset_in_lane_m)[on_both])
@@ -77,7 +87,8 @@ def test_ego_lane_changes_at_the_right_times(
     drive, tracks = replay
     ego = tracks["ego"]
     ours = LaneLocator(read_opendrive(drive.xodr)).locate(ego[:, 1], ego[:, 2]).lane_id
-    truth = LaneLocator(read_opendrive(drive.truth)).locate(ego[:, 1], ego[:, 2]).lane_id
+    in_truth = _in_truth_frame(drive, ego[:, 1:3])
+    truth = LaneLocator(read_opendrive(drive.truth)).locate(in_truth[:, 0], in_truth[:, 1]).lane_id
     both = (ours != 0) & (truth != 0)  # where both maps have the ego on a lane
     assert both.mean() > 0.9
     t = ego[both, 0]
