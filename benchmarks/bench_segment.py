@@ -4,7 +4,7 @@
    a straight motorway (nodes every 100 m) driven at 30 m/s, GNSS/INS at 50 Hz, Livox frames
    at 10 Hz with ``--points`` points each (ground, 20 % above the sensor, |y| up to 30 m).
 2. Runs :func:`segment_drive` on each length in a fresh process and reports points/s, the
-   real-time factor (drive time / processing time) and the peak RSS of that process
+   real-time factor (processing time / drive time, as in issue 7) and the peak RSS of that process
    (``resource.getrusage``): the peak must not grow with the drive length.
 3. Times the candidate point formats for one segment (uncompressed npz as written by the
    workspace, compressed npz, one raw .npy per array; Parquet only if pyarrow is installed).
@@ -220,14 +220,14 @@ def main() -> None:
         "in a fresh process (read poses, match, stream + reduce + route LiDAR, write).",
         "",
         "| drive km | drive s | segments | points read | points kept | time s | points/s "
-        "| real-time factor | peak RSS MB |",
+        "| real-time factor (processing / driving) | peak RSS MB |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     lines += [
         f"| {s['length_km']:g} | {s['drive_s']:.0f} | {s['segments']:.0f} "
         f"| {s['points_read']:.0f} | "
         f"{s['points_kept']:.0f} | {s['seconds']:.1f} | {s['points_per_s'] / 1e6:.2f} M | "
-        f"{s['realtime_factor']:.1f} | {s['peak_rss_mb']:.0f} |"
+        f"{1.0 / s['realtime_factor']:.3f} | {s['peak_rss_mb']:.0f} |"
         for s in lengths
     ]
     lines += [
