@@ -58,6 +58,10 @@ PAPER = {
     "success_rate": 0.916,
     "real_time_factor": 1.0,
 }
+# Table I, "agst. self (ours)": one drive as reference, the others compared to it.
+PAPER_SELF = {"rmse_m": 0.274, "mean_m": 0.213, "std_m": 0.166, "evaluated_km": 30.6}
+#: Drives of the same road on different days (paper IV, reproducibility).
+SAME_ROAD = ("gentle", "gentle_second_drive")
 
 
 # --------------------------------------------------------------------------- records
@@ -639,6 +643,10 @@ def render(runs: Sequence[Run], *, argv: Sequence[str], netconvert_version: str)
         "",
         *table_baselines(runs),
         "",
+        "## Reproducibility: our maps of two drives of the same road",
+        "",
+        *reproducibility(runs),
+        "",
         "## Runs",
         "",
         *table_runs(runs),
@@ -648,6 +656,38 @@ def render(runs: Sequence[Run], *, argv: Sequence[str], netconvert_version: str)
         out += ["", "## Problems", ""]
         out += [f"- {name}: {text}" for name, text in problems]
     return "\n".join(out) + "\n"
+
+
+def reproducibility(runs: Sequence[Run]) -> list[str]:
+    """Paper IV: the map of one drive as reference, the other drive's map against it."""
+    names = {r.scenario for r in runs}
+    maps = [WORK / name / "map.xodr" for name in SAME_ROAD]
+    if not set(SAME_ROAD) <= names or not all(m.is_file() for m in maps):
+        return [f"(needs the scenarios {' and '.join(SAME_ROAD)})"]
+    done = run_command(
+        [*cli_prefix(), "evaluate", *(str(m) for m in maps), "--reference-index", "0", "--json"]
+    )
+    if done.code != 0:
+        return [f"evaluate failed: {first_line(done.stderr)}"]
+    figures = parse_json(done.stdout).get(str(maps[1]), {})
+    return [
+        "| comparison | RMSE m | mean m | σ m | evaluated km |",
+        "| --- | ---: | ---: | ---: | ---: |",
+        _row(
+            [
+                "paper, agst. self (3 drives vs 1)",
+                *(fmt(PAPER_SELF[k]) for k in ("rmse_m", "mean_m", "std_m")),
+                fmt(PAPER_SELF["evaluated_km"], 1),
+            ]
+        ),
+        _row(
+            [
+                f"ours: {SAME_ROAD[1]} vs {SAME_ROAD[0]} (another day, another lane)",
+                *(fmt(figures.get(k)) for k in ("rmse_m", "mean_m", "std_m")),
+                fmt(figures.get("evaluated_length_m"), 2, 1e-3),
+            ]
+        ),
+    ]
 
 
 # --------------------------------------------------------------------------- main
