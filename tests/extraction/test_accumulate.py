@@ -84,3 +84,60 @@ def test_fast_grid_path_equals_the_exact_slerp() -> None:
     base = rotate_points(xyz.astype(np.float64), quat_to_matrix(extrinsic.rotation_xyzw))
     exact = rotate(quat, base + extrinsic.translation_m) + pos
     np.testing.assert_allclose(fast, exact, atol=1e-5)
+
+
+def test_grid_path_is_exact_with_jittery_poses() -> None:
+    """INS poses jitter: the grid has a node at every pose, so no blend cuts a corner."""
+    from lidar2xodr.extraction.accumulate import poses_in_frame, rotate, rotate_points
+    from lidar2xodr.model import quat_to_matrix
+
+    smooth = _turning_poses()
+    rng = np.random.default_rng(7)
+    jitter_pos = smooth.position_m + rng.normal(0.0, 0.02, smooth.position_m.shape)
+    jitter_rot = Rotation.from_rotvec(
+        rng.normal(0.0, 0.001, (len(smooth), 3))
+    ) * Rotation.from_quat(smooth.rotation_xyzw)
+    stamps = smooth.time_ns + rng.integers(-300_000, 300_000, len(smooth))  # off the 1 ms grid
+    poses = PoseSeries(stamps, jitter_pos, jitter_rot.as_quat())
+    n = 30_000
+    times = np.sort(rng.integers(poses.time_ns[0] - 10**7, poses.time_ns[-1] + 10**7, n))
+    xyz = rng.uniform(-60, 60, (n, 3)).astype(np.float32)
+    extrinsic = Transform(
+        "base_link", "livox", np.array([1.5, 0.1, 1.6]), Rotation.from_euler("y", 0.07).as_quat()
+    )
+    origin = Transform("map", "segment", poses.position_m[0], poses.rotation_xyzw[0])
+    fast = accumulate(
+        xyz_sensor_m=xyz, time_ns=times, poses=poses, extrinsic=extrinsic, origin=origin
+    )
+    position, rotation = poses_in_frame(poses=poses, frame=origin.inverse())
+    pos, quat = interpolate_poses(
+        time_ns=times, pose_time_ns=poses.time_ns, position_m=position, rotation_xyzw=rotation
+    )
+    base = rotate_points(xyz.astype(np.float64), quat_to_matrix(extrinsic.rotation_xyzw))
+    exact = rotate(quat, base + extrinsic.translation_m) + pos
+    np.testing.assert_allclose(fast, exact, atol=1e-5)  # a 1 ms grid alone: 1 cm off
+
+
+def test_node_index_equals_searchsorted() -> None:
+    from lidar2xodr.extraction.accumulate import _grid_transforms, _node_index
+
+    rng = np.random.default_rng(8)
+    extrinsic = Transform("base_link", "livox", np.zeros(3), np.array([0, 0, 0, 1.0]))
+    for spacing_ns in (10_000_000, 2_500_000, 700_000):  # the last: several poses per cell
+        count = 300
+        stamps = 10**18 + np.cumsum(rng.integers(spacing_ns // 2, spacing_ns * 3 // 2, count))
+        poses = _turning_poses()
+        quat = np.resize(poses.rotation_xyzw, (count, 4))
+        times = np.sort(rng.integers(stamps[0] - 10**6, stamps[-1] + 10**6, 20_000))
+        times = np.concatenate([times, stamps, stamps + 1, stamps - 1])
+        grid = _grid_transforms(
+            times,
+            pose_time_ns=stamps,
+            position_m=np.zeros((count, 3)),
+            rotation_xyzw=quat,
+            extrinsic=extrinsic,
+        )
+        clipped = np.clip(times, grid.nodes_ns[0], grid.nodes_ns[-1])
+        last = grid.span_ns.shape[0] - 1  # the end time belongs to the last interval
+        expected = np.minimum(np.searchsorted(grid.nodes_ns, clipped, side="right") - 1, last)
+        np.testing.assert_array_equal(np.minimum(_node_index(clipped, grid), last), expected)

@@ -68,7 +68,7 @@ def test_reference_line_accuracy(results: dict[str, SegmentResult]) -> None:
     assert _rmse(CURVED, results["curved"]) < 0.10
     assert _rmse(CHANGE, results["change"]) < 0.10
     for result in results.values():
-        assert result.quality["residual_m"] < 0.10
+        assert float(result.quality["residual_m"]) < 0.10
         steps = np.linalg.norm(np.diff(result.reference_m, axis=0), axis=1)
         np.testing.assert_allclose(steps, PARAMS.reference_spacing_m, rtol=0.05)
 

@@ -58,3 +58,30 @@ def test_no_level_plane_raises() -> None:
     )
     with pytest.raises(ValueError, match="no level ground plane"):
         fit_ground(xyz_m=wall, axis=np.array([0.0, 1.0, 0.0]), window_m=10.0, seed=0, **_kwargs())  # type: ignore[arg-type]
+
+
+def test_window_index_equals_searchsorted_also_on_the_edges() -> None:
+    from lidar2xodr.extraction.ground import window_index
+
+    rng = np.random.default_rng(5)
+    edges = -3.7 + 10.0 * np.arange(16, dtype=np.float64)
+    along = np.concatenate(
+        [rng.uniform(-10.0, 160.0, 20_000), edges, np.nextafter(edges, -np.inf), [np.inf]]
+    )
+    expected = np.clip(np.searchsorted(edges, along, side="right") - 1, 0, edges.size - 2)
+    np.testing.assert_array_equal(window_index(along, edges), expected)
+
+
+def test_ground_mask_with_the_known_window_index_is_the_same() -> None:
+    from lidar2xodr.extraction.ground import fit_ground_windows
+
+    rng = np.random.default_rng(6)
+    road, rail = _crest(rng)
+    pts = np.concatenate([road, rail])
+    axis = np.array([1.0, 0.0, 0.0])
+    planes, window = fit_ground_windows(xyz_m=pts, axis=axis, window_m=10.0, seed=0, **_kwargs())  # type: ignore[arg-type]
+    np.testing.assert_array_equal(window, planes.window_of(pts))
+    np.testing.assert_array_equal(
+        ground_mask(xyz_m=pts, planes=planes, inlier_m=0.08, window=window),
+        ground_mask(xyz_m=pts, planes=planes, inlier_m=0.08),
+    )

@@ -91,3 +91,41 @@ def test_robust_fit_follows_a_drift_and_drops_outliers() -> None:
     fit = robust_local_fit(s_m=s, values=y, stations_m=stations, half_window_m=6.0)
     truth = 0.0005 * (stations - 50) ** 2
     assert np.sqrt(np.mean((fit - truth)[10:-10] ** 2)) < 0.01
+
+
+def test_matched_guide_ignores_stray_markings() -> None:
+    import numpy as np
+
+    from lidar2xodr.extraction.reference_line import build_guide, matched_guide
+    from lidar2xodr.model import Marking
+
+    def marking(x: float, y: float, yaw: float) -> Marking:
+        d = np.array([np.cos(yaw), np.sin(yaw), 0.0])
+        c = np.array([x, y, 0.0])
+        return Marking(c[None, :] + np.outer(np.linspace(-3, 3, 7), d), c, d, 6.0, 0.15, False)
+
+    line = [marking(x, 1.8, 0.0) for x in np.arange(3.0, 120.0, 18.0)]
+    stray = [marking(4.0, 6.0, 0.5), marking(9.0, 7.0, 0.5)]  # verge returns, 30 deg off
+    markings = [*line, *stray]
+    chains = [tuple(range(len(line))), (len(line),), (len(line) + 1,)]
+    first = build_guide(markings=markings, chains=chains, bin_m=10.0)
+    clean = matched_guide(
+        markings=markings,
+        chains=chains,
+        stripe_borders=[0, None, None],
+        bin_m=10.0,
+        fallback=first,
+    )
+    start = np.array([[0.0, 1.8, 0.0], [20.0, 1.8, 0.0]])
+    assert np.ptp(first.to_st(start)[1]) > 0.3  # the stray markings bend the first guide
+    assert np.ptp(clean.to_st(start)[1]) < 0.01
+    assert (
+        matched_guide(
+            markings=markings,
+            chains=chains,
+            stripe_borders=[None, None, None],
+            bin_m=10.0,
+            fallback=first,
+        )
+        is first
+    )

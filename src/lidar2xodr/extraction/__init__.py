@@ -35,7 +35,7 @@ from lidar2xodr.extraction import accumulate as accumulate_step
 from lidar2xodr.extraction import reference_line as ref
 from lidar2xodr.extraction.classify import classify_stripe, resolve_by_rules
 from lidar2xodr.extraction.clustering import cluster_markings, marking_from_points
-from lidar2xodr.extraction.ground import GroundPlanes, fit_ground, ground_mask
+from lidar2xodr.extraction.ground import GroundPlanes, fit_ground_windows, ground_mask
 from lidar2xodr.extraction.linking import (
     chains_from_successors,
     consensus_directions,
@@ -132,22 +132,28 @@ def run_extraction(
         )
     with timer.step("ground"):
         planes, ground = _ground(xyz, data, params)
-    xyz_g, inten_g = xyz[ground], data.intensity[ground]
+    # indices instead of boolean masks on the (N, 3) cloud: masks are 3x slower here
+    ground_idx = np.flatnonzero(ground)
+    inten_g = data.intensity[ground_idx]
     found = _markings_with_retry(
-        sid, xyz_g, intensity=inten_g, profile=profile, params=params, timer=timer
+        sid, xyz, ground_idx, intensity=inten_g, profile=profile, params=params, timer=timer
     )
     marking_points, markings, chains, threshold = found
     with timer.step("classify"):
         kinds = [_classify(c, markings, profile, params) for c in chains]
     with timer.step("reference_line"):
-        asphalt = inten_g < reflectivity_value(threshold, diffuse_scale=params.diffuse_scale)
+        asphalt = ground_idx[
+            np.flatnonzero(
+                inten_g < reflectivity_value(threshold, diffuse_scale=params.diffuse_scale)
+            )
+        ]
         geometry = _reference(
             data,
             markings=markings,
             chains=chains,
             kinds=kinds,
             planes=planes,
-            asphalt_m=xyz_g[asphalt],
+            asphalt_m=xyz[asphalt[:: max(1, asphalt.shape[0] // _MAX_GROUND_SAMPLE)]],
             profile=profile,
             params=params,
             neighbours=neighbours,
@@ -160,7 +166,7 @@ def run_extraction(
     ]
     quality: dict[str, float | int | str] = {
         "points_used": int(xyz.shape[0]),
-        "ground_points": int(xyz_g.shape[0]),
+        "ground_points": int(ground_idx.shape[0]),
         "marking_points": int(marking_points.shape[0]),
         "markings": len(markings),
         "stripes": len(chains),
@@ -194,7 +200,7 @@ def run_extraction(
         status=SegmentStatus.DONE,
         reason=f"ambiguous: {geometry.reason}" if geometry.reason else "",
     )
-    ground_sample = xyz_g[:: max(1, xyz_g.shape[0] // _MAX_GROUND_SAMPLE)]
+    ground_sample = xyz[ground_idx[:: max(1, ground_idx.shape[0] // _MAX_GROUND_SAMPLE)]]
     trace = ExtractionTrace(
         marking_points, markings, chains, ground_sample, geometry.full_reference_m, threshold
     )
@@ -222,7 +228,7 @@ def _ground(
     norm = float(np.linalg.norm(chord))
     axis = chord / norm if norm > 1.0 else np.array([1.0, 0.0, 0.0])
     try:
-        planes = fit_ground(
+        planes, window = fit_ground_windows(
             xyz_m=xyz,
             axis=axis,
             window_m=params.ground_window_m,
@@ -234,12 +240,15 @@ def _ground(
         )
     except ValueError as err:
         raise SegmentError(f"{data.segment.id}: {err}") from err
-    return planes, ground_mask(xyz_m=xyz, planes=planes, inlier_m=params.ground_inlier_m)
+    return planes, ground_mask(
+        xyz_m=xyz, planes=planes, inlier_m=params.ground_inlier_m, window=window
+    )
 
 
 def _markings_with_retry(
     sid: str,
     xyz: FloatArray,
+    ground_idx: np.ndarray,
     *,
     intensity: np.ndarray,
     profile: Profile,
@@ -250,11 +259,10 @@ def _markings_with_retry(
     best: tuple[FloatArray, tuple[Marking, ...], tuple[tuple[int, ...], ...], float] | None = None
     for threshold in thresholds:
         with timer.step("markings"):
-            cand = xyz[
-                select_markings(
-                    intensity=intensity, threshold=threshold, diffuse_scale=params.diffuse_scale
-                )
-            ]
+            bright = select_markings(
+                intensity=intensity, threshold=threshold, diffuse_scale=params.diffuse_scale
+            )
+            cand = xyz[ground_idx[np.flatnonzero(bright)]]
             cand = cand[
                 remove_radius_outliers(
                     xyz_m=cand,
@@ -423,18 +431,32 @@ def _reference(
     usable = np.isfinite(measured) & (np.abs(measured - lane_w) <= _WIDTH_TOLERANCE * lane_w)
     widths = np.where(usable, measured, lane_w)
     to_ref = ref.offsets_to_reference(widths)
-    return _dense_reference(
-        data,
-        guide=guide,
-        markings=markings,
-        chains=chains,
-        stripe_borders=stripe_borders,
-        to_ref=to_ref,
-        planes=planes,
-        params=params,
-        measured=measured,
-        assignment=assignment,
-        used_neighbours=any(v is not None for v in votes),
+
+    def dense(on: ref.Guide) -> _Geometry:
+        return _dense_reference(
+            data,
+            guide=on,
+            markings=markings,
+            chains=chains,
+            stripe_borders=stripe_borders,
+            to_ref=to_ref,
+            planes=planes,
+            params=params,
+            measured=measured,
+            assignment=assignment,
+            used_neighbours=any(v is not None for v in votes),
+        )
+
+    # The guide had to be built from every marking; the reference line is placed on the
+    # guide rebuilt from the matched stripes (free of stray markings at the segment start).
+    return dense(
+        ref.matched_guide(
+            markings=markings,
+            chains=chains,
+            stripe_borders=stripe_borders,
+            bin_m=params.guide_bin_m,
+            fallback=guide,
+        )
     )
 
 
@@ -561,7 +583,10 @@ def _span(data: SegmentData, guide: ref.Guide) -> tuple[float, float]:
 def _ground_extent(
     guide: ref.Guide, asphalt_m: FloatArray, bin_m: float
 ) -> tuple[float, float] | None:
-    """Median over distance bins of the leftmost / rightmost asphalt return (t, m)."""
+    """Median over distance bins of the leftmost / rightmost asphalt return (t, m).
+
+    ``asphalt_m``: the asphalt returns, or an evenly strided sample of them.
+    """
     if asphalt_m.shape[0] < 100:
         return None
     sample = asphalt_m[:: max(1, asphalt_m.shape[0] // _MAX_GROUND_SAMPLE)]

@@ -13,6 +13,7 @@ frame and is cheaper and numerically tighter (segment coordinates are small).
 from __future__ import annotations
 
 import logging
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -124,14 +125,14 @@ def accumulate(
     ``poses``: base_link in the map frame; ``extrinsic``: base_link <- sensor;
     ``origin``: map <- segment. Points outside the pose span take the nearest pose.
     """
-    ext_rot = quat_to_matrix(extrinsic.rotation_xyzw)
-    base = rotate_points(np.asarray(xyz_sensor_m, dtype=np.float64), ext_rot)
-    base += extrinsic.translation_m
     position, rotation = poses_in_frame(poses=poses, frame=origin.inverse())
     outside = int(np.count_nonzero((time_ns < poses.time_ns[0]) | (time_ns > poses.time_ns[-1])))
     if outside:
         log.debug("%d points outside the pose span take the nearest pose", outside)
     if time_ns.shape[0] < _GRID_MIN_POINTS or len(poses) < 2:
+        ext_rot = quat_to_matrix(extrinsic.rotation_xyzw)
+        base = rotate_points(np.asarray(xyz_sensor_m, dtype=np.float64), ext_rot)
+        base += extrinsic.translation_m
         pos, quat = interpolate_poses(
             time_ns=time_ns,
             pose_time_ns=poses.time_ns,
@@ -139,47 +140,133 @@ def accumulate(
             rotation_xyzw=rotation,
         )
         return rotate(quat, base) + pos
-    return _accumulate_on_grid(base, time_ns, poses.time_ns, position, rotation)
+    grid = _grid_transforms(
+        time_ns,
+        pose_time_ns=poses.time_ns,
+        position_m=position,
+        rotation_xyzw=rotation,
+        extrinsic=extrinsic,
+    )
+    return _accumulate_on_grid(np.asarray(xyz_sensor_m), time_ns, grid)
 
 
-def _accumulate_on_grid(
-    base_m: FloatArray,
+@dataclass(frozen=True, slots=True)
+class _Grid:
+    """Segment <- sensor transforms at time nodes: a 1 ms grid plus every pose time.
+
+    ``nodes_ns``: (K + 1,) sorted node times; ``span_ns``: (K,) float node intervals;
+    ``rot``: (9, K + 1) rotation entries (row-major) per node, ``rot_step``: (9, K) their
+    change to the next node; ``shift``/``shift_step``: the same for the translation
+    ``R(t) · t_ext + p(t)`` (3 rows). ``cell_node``: (C,) node index of each 1 ms grid node;
+    ``cell_split_ns``: (C,) time of the one pose node inside each grid cell (int64 max when
+    none); both empty when a cell holds more than one pose (then a searchsorted is used).
+    """
+
+    nodes_ns: IntArray
+    cell_node: IntArray
+    cell_split_ns: IntArray
+    span_ns: FloatArray
+    rot: FloatArray
+    rot_step: FloatArray
+    shift: FloatArray
+    shift_step: FloatArray
+
+
+def _grid_transforms(
     time_ns: IntArray,
+    *,
     pose_time_ns: IntArray,
     position_m: FloatArray,
     rotation_xyzw: FloatArray,
-) -> FloatArray:
-    """Same result, faster: slerp on a 1 ms grid, rotation matrices lerped between nodes.
+    extrinsic: Transform,
+) -> _Grid:
+    """Interpolate the poses onto the nodes and fold the extrinsic into each node.
 
-    Between two grid nodes the vehicle turns by at most yaw rate x 1 ms (5e-4 rad at a
-    ramp's 0.5 rad/s); a linear blend of the two matrices deviates from the slerp by the
-    square of that (< 1e-7, 6 micrometres at 60 m). Positions stay exactly linear.
+    The pose times are nodes too, so no node interval straddles a pose: positions stay
+    exactly piecewise linear (INS positions jitter; a blend across a pose would cut the
+    corner by millimetres).
     """
     t_lo = int(max(time_ns.min(), pose_time_ns[0]))
     t_hi = int(min(time_ns.max(), pose_time_ns[-1]))
     grid = np.arange(t_lo, t_hi, _GRID_NS, dtype=np.int64)
-    nodes = np.unique(np.append(grid, [t_lo, max(t_hi, t_lo + 1)]))
-    _, grid_q = interpolate_poses(
+    inner = pose_time_ns[(pose_time_ns > t_lo) & (pose_time_ns < t_hi)]
+    nodes = np.unique(np.concatenate([grid, inner, [t_lo, max(t_hi, t_lo + 1)]]))
+    grid_p, grid_q = interpolate_poses(
         time_ns=nodes, pose_time_ns=pose_time_ns, position_m=position_m, rotation_xyzw=rotation_xyzw
     )
-    grid_r = quat_to_matrix(grid_q).reshape(-1, 9)
+    grid_r = quat_to_matrix(grid_q)  # (K + 1, 3, 3) segment <- base_link
+    ext_rot = quat_to_matrix(extrinsic.rotation_xyzw)
+    combined = np.einsum("kij,jl->kil", grid_r, ext_rot).reshape(-1, 9).T.copy()
+    shift = (np.einsum("kij,j->ki", grid_r, extrinsic.translation_m) + grid_p).T.copy()
+    cell_node, cell_split = _cells(grid, nodes)
+    return _Grid(
+        nodes_ns=nodes,
+        cell_node=cell_node,
+        cell_split_ns=cell_split,
+        span_ns=np.diff(nodes).astype(np.float64),
+        rot=combined,
+        rot_step=np.diff(combined, axis=1),
+        shift=shift,
+        shift_step=np.diff(shift, axis=1),
+    )
+
+
+def _cells(grid: IntArray, nodes: IntArray) -> tuple[IntArray, IntArray]:
+    """Per 1 ms grid cell: its first node and the time of a pose node inside it."""
+    empty = np.zeros(0, dtype=np.int64)
+    if grid.size == 0:
+        return empty, empty
+    first = np.searchsorted(nodes, grid)
+    inside = np.diff(np.append(first, nodes.shape[0] - 1)) - 1
+    if int(inside.max()) > 1:
+        return empty, empty
+    split = np.full(grid.shape[0], np.iinfo(np.int64).max, dtype=np.int64)
+    split[inside == 1] = nodes[first[inside == 1] + 1]
+    return first.astype(np.int64), split
+
+
+def _node_index(clipped_ns: IntArray, grid: _Grid) -> IntArray:
+    """``searchsorted(nodes, t, side="right") - 1`` by an integer division into 1 ms cells."""
+    if grid.cell_node.size == 0:
+        out: IntArray = np.searchsorted(grid.nodes_ns, clipped_ns, side="right") - 1
+        return out
+    cell = np.minimum((clipped_ns - grid.nodes_ns[0]) // _GRID_NS, grid.cell_node.shape[0] - 1)
+    index: IntArray = grid.cell_node.take(cell) + (clipped_ns >= grid.cell_split_ns.take(cell))
+    return index
+
+
+def _accumulate_on_grid(
+    xyz_sensor_m: NDArray[np.floating], time_ns: IntArray, grid: _Grid
+) -> FloatArray:
+    """Same result as the per-point interpolation, faster: transforms lerped between nodes.
+
+    Between two 1 ms grid nodes the vehicle turns by at most yaw rate x 1 ms (5e-4 rad at a
+    ramp's 0.5 rad/s); a linear blend of the two matrices deviates from the slerp by the
+    square of that (< 1e-7, 6 micrometres at 60 m). Positions are exact (linear between
+    poses, and every pose is a node). Column arithmetic on contiguous (N,) arrays: no
+    (N, 3) x (3, 3) products (slow BLAS here) and no (N, 3, 3) temporaries.
+    """
+    nodes = grid.nodes_ns
+    count = grid.span_ns.shape[0]
     clipped = np.clip(time_ns, nodes[0], nodes[-1])
-    k = np.clip(np.searchsorted(nodes, clipped, side="right") - 1, 0, nodes.shape[0] - 2)
-    u = (clipped - nodes[k]).astype(np.float64) / (nodes[k + 1] - nodes[k]).astype(np.float64)
-    r0 = grid_r[k]
-    rot = (r0 + u[:, None] * (grid_r[k + 1] - r0)).reshape(-1, 3, 3)
-    pos, _ = _positions(time_ns, pose_time_ns, position_m)
-    out: FloatArray = np.einsum("nij,nj->ni", rot, base_m) + pos
+    k = np.clip(_node_index(clipped, grid), 0, count - 1)
+    u = (clipped - nodes.take(k)).astype(np.float64) / grid.span_ns.take(k)
+    cols = [np.ascontiguousarray(xyz_sensor_m[:, j], dtype=np.float64) for j in range(3)]
+    cols32 = [np.ascontiguousarray(xyz_sensor_m[:, j], dtype=np.float32) for j in range(3)]
+    rot_step = grid.rot_step.astype(np.float32)
+    shift_step = grid.shift_step.astype(np.float32)
+    u32 = u.astype(np.float32)
+    out = np.empty((time_ns.shape[0], 3))
+    for i in range(3):
+        # node transform in float64; the change towards the next node (below 0.1 m for
+        # 1 ms) in float32: its rounding is below 1e-8 m
+        acc = grid.shift[i].take(k)
+        step = shift_step[i].take(k)
+        for j in range(3):
+            e = 3 * i + j
+            acc += grid.rot[e].take(k) * cols[j]
+            step += rot_step[e].take(k) * cols32[j]
+        step *= u32
+        acc += step
+        out[:, i] = acc
     return out
-
-
-def _positions(
-    time_ns: IntArray, pose_time_ns: IntArray, position_m: FloatArray
-) -> tuple[FloatArray, FloatArray]:
-    index = np.searchsorted(pose_time_ns, time_ns, side="right") - 1
-    index = np.clip(index, 0, pose_time_ns.shape[0] - 2)
-    t0 = pose_time_ns[index]
-    span = (pose_time_ns[index + 1] - t0).astype(np.float64)
-    u = np.clip((time_ns - t0).astype(np.float64) / np.maximum(span, 1.0), 0.0, 1.0)
-    p0 = position_m[index]
-    return p0 + u[:, None] * (position_m[index + 1] - p0), u

@@ -30,18 +30,24 @@ _END_AXIS_M = 4.0  # points this close to the extreme give the end's local direc
 _AXIS_MIN_M = 1.0  # a local direction needs points spread over at least this length
 
 
+def mean_rows(points_m: FloatArray) -> FloatArray:
+    """``points_m.mean(axis=0)`` (same sum and division) without its Python overhead."""
+    out: FloatArray = np.add.reduce(points_m, axis=0) / points_m.shape[0]
+    return out
+
+
 def principal_direction(points_m: FloatArray) -> FloatArray:
     """Unit principal axis (3,) of (N, 3) points, oriented towards +x."""
     if points_m.shape[0] < 2:
         return np.array([1.0, 0.0, 0.0])
-    _, _, vt = np.linalg.svd(points_m - points_m.mean(axis=0), full_matrices=False)
+    _, _, vt = np.linalg.svd(points_m - mean_rows(points_m), full_matrices=False)
     return orient(vt[0])
 
 
 def orient(direction: FloatArray) -> FloatArray:
     """``direction`` flipped to point towards +x of the segment frame, unit length."""
     d = np.asarray(direction, dtype=np.float64)
-    d = d / max(float(np.linalg.norm(d)), 1e-12)
+    d = d / max(float(np.sqrt(d @ d)), 1e-12)
     out: FloatArray = -d if d[0] < 0 else d
     return out
 
@@ -55,12 +61,13 @@ def marking_from_points(points_m: FloatArray, direction: FloatArray, *, solid: b
     returns beside the paint (seen on the simulator next to a right edge line without
     shoulder, which moved the mean by 7 cm and doubled a std-based width).
     """
-    mean = points_m.mean(axis=0)
-    along = (points_m - mean) @ direction
+    mean = mean_rows(points_m)
+    rel = points_m - mean
+    along = rel @ direction
     lo, hi = float(along.min()), float(along.max())
-    side = np.cross(_UP, direction)
-    side /= max(float(np.linalg.norm(side)), 1e-12)
-    across = (points_m - mean) @ side
+    side = np.array([-direction[1], direction[0], 0.0])  # up x direction
+    side /= max(float(np.sqrt(side @ side)), 1e-12)
+    across = rel @ side
     if points_m.shape[0] > 1:
         q_lo, q_mid, q_hi = np.percentile(across, [10.0, 50.0, 90.0])
         width = float(q_hi - q_lo) / _INNER_SHARE
@@ -90,8 +97,7 @@ def cluster_markings(
     )
     markings: list[Marking] = []
     chains: list[tuple[int, ...]] = []
-    for label in np.unique(labels[labels >= 0]):
-        points = xyz_m[labels == label]
+    for points in _members(xyz_m, labels):
         direction = principal_direction(points)
         whole = marking_from_points(points, direction, solid=False)
         if whole.length_m > solid_min_length_m:
@@ -103,6 +109,18 @@ def cluster_markings(
             markings.append(whole)
     log.debug("%d markings, %d solid chains", len(markings), len(chains))
     return tuple(markings), tuple(chains)
+
+
+def _members(xyz_m: FloatArray, labels: NDArray[np.int64]) -> list[FloatArray]:
+    """Points of each cluster (labels >= 0) in label order, each in input order.
+
+    One stable sort instead of a mask per cluster (quadratic in the cluster count).
+    """
+    valid = np.flatnonzero(labels >= 0)
+    order = valid[np.argsort(labels[valid], kind="stable")]
+    sorted_labels = labels[order]
+    cuts = np.flatnonzero(np.diff(sorted_labels)) + 1
+    return np.split(xyz_m[order], cuts) if order.size else []
 
 
 def merge_collinear(
@@ -122,8 +140,8 @@ def merge_collinear(
     if ids.size < 2:
         return labels
     ends, axes, spans, owner = [], [], [], []
-    for k, label in enumerate(ids):
-        for end, axis, span in _cluster_ends(xyz_m[labels == label]):
+    for k, members in enumerate(_members(xyz_m, labels)):
+        for end, axis, span in _cluster_ends(members):
             ends.append(end)
             axes.append(axis)
             spans.append(span)
@@ -150,16 +168,16 @@ def merge_collinear(
 def _cluster_ends(points_m: FloatArray) -> list[tuple[FloatArray, FloatArray, float]]:
     """Both ends of a cluster: point, local unit axis and the length that axis rests on."""
     direction = principal_direction(points_m)
-    along = (points_m - points_m.mean(axis=0)) @ direction
+    along = (points_m - mean_rows(points_m)) @ direction
     lo, hi = float(along.min()), float(along.max())
     out = []
     for extreme in (lo, hi):
         tip = points_m[np.abs(along - extreme) <= _END_M]
         near = points_m[np.abs(along - extreme) <= _END_AXIS_M]
-        near_along = (near - near.mean(axis=0)) @ direction
+        near_along = (near - mean_rows(near)) @ direction
         span = float(near_along.max() - near_along.min()) if near.shape[0] > 1 else 0.0
         axis = principal_direction(near) if span >= _AXIS_MIN_M else direction
-        out.append((tip.mean(axis=0), axis, span))
+        out.append((mean_rows(tip), axis, span))
     return out
 
 
@@ -179,7 +197,7 @@ def _split(
     points_m: FloatArray, direction: FloatArray, part_length_m: float, min_points: int
 ) -> list[Marking]:
     """Cut a long cluster into parts of about ``part_length_m`` along its axis."""
-    along = (points_m - points_m.mean(axis=0)) @ direction
+    along = (points_m - mean_rows(points_m)) @ direction
     lo, hi = float(along.min()), float(along.max())
     count = max(2, round((hi - lo) / part_length_m))
     edges = np.linspace(lo, hi, count + 1)

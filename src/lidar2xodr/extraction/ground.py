@@ -17,7 +17,7 @@ Windows with few points (the far end, seen only from afar) or whose plane is til
 than 2 degrees against its neighbours (fitted to the verge) take a neighbour's plane.
 
 RANSAC is vectorised: all hypotheses (point triples of a random subsample) are scored at once
-as one (subsample x hypotheses) distance matrix; the best plane is refined by a least-squares
+as one (hypotheses x subsample) distance matrix; the best plane is refined by a least-squares
 fit to its inliers. Planes steeper than ``max_tilt_deg`` are rejected (walls, vehicles).
 """
 
@@ -55,20 +55,40 @@ class GroundPlanes:
 
     def window_of(self, xyz_m: FloatArray) -> NDArray[np.int64]:
         """Window index (clipped) of each (N, 3) point."""
-        along = dot_rows(xyz_m, self.axis)
-        index = np.searchsorted(self.edges_m, along, side="right") - 1
-        return np.clip(index, 0, self.normals.shape[0] - 1).astype(np.int64)
+        return window_index(dot_rows(xyz_m, self.axis), self.edges_m)
 
     def normal_at(self, xyz_m: FloatArray) -> FloatArray:
         """Upward road-plane normal (N, 3) at each point."""
         out: FloatArray = self.normals[self.window_of(xyz_m)]
         return out
 
-    def height_above(self, xyz_m: FloatArray) -> FloatArray:
-        """Signed distance (N,) of each point above its window's plane."""
-        w = self.window_of(xyz_m)
-        out: FloatArray = np.einsum("ij,ij->i", xyz_m, self.normals[w]) - self.offsets_m[w]
+    def height_above(
+        self, xyz_m: FloatArray, *, window: NDArray[np.int64] | None = None
+    ) -> FloatArray:
+        """Signed distance (N,) of each point above its window's plane.
+
+        ``window``: the points' window index when already known (else computed).
+        """
+        w = self.window_of(xyz_m) if window is None else window
+        out: FloatArray = -self.offsets_m.take(w)
+        for j in range(3):
+            out += xyz_m[:, j] * np.ascontiguousarray(self.normals[:, j]).take(w)
         return out
+
+
+def window_index(along_m: FloatArray, edges_m: FloatArray) -> NDArray[np.int64]:
+    """``searchsorted(edges_m, along_m, side="right") - 1`` clipped to the windows.
+
+    For equally spaced edges: an integer division, corrected by one where rounding put a
+    point on the wrong side of its edge (exactly the searchsorted result, 3x faster).
+    """
+    count = edges_m.shape[0] - 1
+    width = (edges_m[-1] - edges_m[0]) / count
+    guess = np.floor((along_m - edges_m[0]) / width)
+    index: NDArray[np.int64] = np.clip(guess, 0, count - 1).astype(np.int64)
+    index -= (along_m < edges_m.take(index)) & (index > 0)
+    index += (along_m >= edges_m.take(index + 1)) & (index < count - 1)
+    return index
 
 
 def fit_plane_ransac(
@@ -85,6 +105,21 @@ def fit_plane_ransac(
         return None
     take = min(subsample, points_m.shape[0])
     sub = points_m[rng.choice(points_m.shape[0], size=take, replace=False)]
+    return _fit_sample(
+        sub, iterations=iterations, inlier_m=inlier_m, max_tilt_deg=max_tilt_deg, rng=rng
+    )
+
+
+def _fit_sample(
+    sub: FloatArray,
+    *,
+    iterations: int,
+    inlier_m: float,
+    max_tilt_deg: float,
+    rng: np.random.Generator,
+) -> tuple[FloatArray, float] | None:
+    """RANSAC on the drawn subsample ``sub`` (M, 3): all hypotheses scored at once."""
+    take = sub.shape[0]
     tri = rng.integers(0, take, size=(iterations, 3))
     a, b, c = sub[tri[:, 0]], sub[tri[:, 1]], sub[tri[:, 2]]
     normal = np.cross(b - a, c - a)
@@ -95,7 +130,11 @@ def fit_plane_ransac(
     if not level.any():
         return None
     offset = np.einsum("ij,ij->i", normal, a)
-    score = (np.abs(np.einsum("pj,kj->pk", sub, normal) - offset) < inlier_m).sum(axis=0)
+    # (hypotheses x points) with the points' coordinates as rows: 4x faster than pj,kj->pk
+    dist = np.einsum("kj,jp->kp", normal, np.ascontiguousarray(sub.T))
+    dist -= offset[:, None]
+    np.abs(dist, out=dist)
+    score = np.count_nonzero(dist < inlier_m, axis=1)
     score[~level] = -1
     best = int(np.argmax(score))
     inliers = sub[np.abs(dot_rows(sub, normal[best]) - offset[best]) < inlier_m]
@@ -134,27 +173,54 @@ def fit_ground(
 
     Raises ValueError when no window holds a level plane (the caller names the segment).
     """
+    return fit_ground_windows(
+        xyz_m=xyz_m,
+        axis=axis,
+        window_m=window_m,
+        iterations=iterations,
+        inlier_m=inlier_m,
+        subsample=subsample,
+        max_tilt_deg=max_tilt_deg,
+        seed=seed,
+    )[0]
+
+
+def fit_ground_windows(
+    *,
+    xyz_m: FloatArray,
+    axis: FloatArray,
+    window_m: float,
+    iterations: int,
+    inlier_m: float,
+    subsample: int,
+    max_tilt_deg: float,
+    seed: int,
+) -> tuple[GroundPlanes, NDArray[np.int64]]:
+    """:func:`fit_ground` plus the window index (N,) of every point (for :func:`ground_mask`)."""
     rng = np.random.default_rng(seed)
     along = dot_rows(xyz_m, axis)
     lo, hi = float(along.min()), float(along.max())
     count = max(1, int(np.ceil((hi - lo) / window_m)))
     edges = lo + window_m * np.arange(count + 1, dtype=np.float64)
-    index = np.clip(np.searchsorted(edges, along, side="right") - 1, 0, count - 1)
-    order = np.argsort(index, kind="stable")
-    bounds = np.searchsorted(index[order], np.arange(count + 1))
+    index = window_index(along, edges)
+    # a stable sort of small integers is a radix sort (linear) in numpy
+    small = index.astype(np.int16) if count < np.iinfo(np.int16).max else index
+    order = np.argsort(small, kind="stable")
+    sizes = np.bincount(index, minlength=count)
+    bounds = np.concatenate([[0], np.cumsum(sizes)])
     normals = np.full((count, 3), np.nan)
     offsets = np.full(count, np.nan)
-    sizes = np.diff(bounds)
     min_points = max(_MIN_WINDOW_POINTS, int(_SPARSE_SHARE * np.median(sizes[sizes > 0])))
     for w in range(count):
-        members = xyz_m[order[bounds[w] : bounds[w + 1]]]
-        if members.shape[0] < min_points:
+        if sizes[w] < min_points:
             continue
-        fit = fit_plane_ransac(
-            members,
+        # the members of window w are order[bounds[w]:bounds[w + 1]]; only the drawn
+        # subsample is gathered (same draws as fit_plane_ransac on the members)
+        drawn = rng.choice(int(sizes[w]), size=min(subsample, int(sizes[w])), replace=False)
+        fit = _fit_sample(
+            xyz_m[order[bounds[w] + drawn]],
             iterations=iterations,
             inlier_m=inlier_m,
-            subsample=subsample,
             max_tilt_deg=max_tilt_deg,
             rng=rng,
         )
@@ -165,7 +231,7 @@ def fit_ground(
     if good.size == 0:
         raise ValueError("no level ground plane in any window")
     nearest = good[np.abs(np.arange(count)[:, None] - good[None, :]).argmin(axis=1)]
-    return GroundPlanes(axis, edges, normals[nearest], offsets[nearest])
+    return GroundPlanes(axis, edges, normals[nearest], offsets[nearest]), index
 
 
 def _drop_kinks(normals: FloatArray, offsets: FloatArray) -> None:
@@ -188,7 +254,16 @@ def _drop_kinks(normals: FloatArray, offsets: FloatArray) -> None:
     offsets[bad] = np.nan
 
 
-def ground_mask(*, xyz_m: FloatArray, planes: GroundPlanes, inlier_m: float) -> BoolArray:
-    """Plane inliers and points below the plane (sloped roadsides, paper III-C)."""
-    mask: BoolArray = planes.height_above(xyz_m) <= inlier_m
+def ground_mask(
+    *,
+    xyz_m: FloatArray,
+    planes: GroundPlanes,
+    inlier_m: float,
+    window: NDArray[np.int64] | None = None,
+) -> BoolArray:
+    """Plane inliers and points below the plane (sloped roadsides, paper III-C).
+
+    ``window``: the points' window index when known (from :func:`fit_ground_windows`).
+    """
+    mask: BoolArray = planes.height_above(xyz_m, window=window) <= inlier_m
     return mask

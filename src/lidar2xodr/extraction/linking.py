@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from lidar2xodr.extraction.clustering import marking_from_points, orient
+from lidar2xodr.extraction.clustering import marking_from_points, mean_rows, orient
 from lidar2xodr.model import FloatArray, IntArray, Marking
 
 log = logging.getLogger(__name__)
@@ -55,17 +55,34 @@ def fit_line_ransac(
     d = b - a
     length = np.linalg.norm(d, axis=1)
     d = d / np.maximum(length, 1e-12)[:, None]
-    rel = points_m[:, None, :] - a[None, :, :]
-    along = np.einsum("pkj,kj->pk", rel, d)
-    dist2 = np.einsum("pkj,pkj->pk", rel, rel) - along**2
+    dist2 = _line_distances2(points_m, a, d)
     score = (dist2 < inlier_m**2).sum(axis=0)
     score[length < 1e-6] = -1
     best = int(np.argmax(score))
     inliers = points_m[dist2[:, best] < inlier_m**2]
     if inliers.shape[0] < 3:
         return orient(d[best])
-    _, _, vt = np.linalg.svd(inliers - inliers.mean(axis=0), full_matrices=False)
+    _, _, vt = np.linalg.svd(inliers - mean_rows(inliers), full_matrices=False)
     return orient(vt[0])
+
+
+def _line_distances2(points_m: FloatArray, origins: FloatArray, dirs: FloatArray) -> FloatArray:
+    """(P, K) squared distances of P points to K lines (origin, unit direction).
+
+    Expanded as |c - a|^2 - ((c - a)·d)^2 on centred coordinates with (P, K) column
+    arithmetic: no (P, K, 3) temporaries (several times faster for a marking's points).
+    """
+    mean = mean_rows(points_m)
+    c = points_m - mean
+    a = origins - mean
+    along = np.broadcast_to(-(a * dirs).sum(axis=1), (c.shape[0], a.shape[0]))
+    sq = (c * c).sum(axis=1)[:, None] + (a * a).sum(axis=1)
+    for j in range(3):
+        cj = c[:, j : j + 1]
+        along = along + cj * dirs[:, j]
+        sq = sq - 2.0 * cj * a[:, j]
+    out: FloatArray = sq - along * along
+    return out
 
 
 def with_ransac_directions(

@@ -92,7 +92,10 @@ class Guide:
 
 
 def build_guide(
-    *, markings: Sequence[Marking], chains: Sequence[Sequence[int]], bin_m: float
+    *,
+    markings: Sequence[Marking],
+    chains: Sequence[Sequence[int]],
+    bin_m: float,
 ) -> Guide:
     """Guide from marking directions and linked-centre vectors, binned along the chord."""
     centres = np.array([m.centre_m for m in markings])
@@ -129,6 +132,34 @@ def build_guide(
     s = _cumtrapz(1.0 / np.cos(psi), grid) + lo
     grid, v, psi, s = _extend(grid, v, psi, s)
     return Guide(origin, axis, normal, grid, v, psi, s)
+
+
+def matched_guide(
+    *,
+    markings: Sequence[Marking],
+    chains: Sequence[Sequence[int]],
+    stripe_borders: Sequence[int | None],
+    bin_m: float,
+    fallback: Guide,
+) -> Guide:
+    """The guide again, from the markings of stripes matched to a lane border only.
+
+    The first guide has to use every marking (borders are not known yet); stray ones
+    (verge, guardrail, partial scans near the segment start) can bend it where few true
+    markings are. Measured on simulated drives: worn_busy 0.064 -> 0.034 m RMSE (a 4 m
+    excursion at the drive start gone), gentle unchanged, curvy 0.023 -> 0.049 m (a
+    segment start now 0.27 m off): segment starts remain the weak spot.
+    """
+    keep = [c for c, border in zip(chains, stripe_borders, strict=True) if border is not None]
+    ids = sorted({i for chain in keep for i in chain})
+    if len(ids) < 2:
+        return fallback
+    index = {old: new for new, old in enumerate(ids)}
+    return build_guide(
+        markings=[markings[i] for i in ids],
+        chains=[[index[i] for i in chain] for chain in keep],
+        bin_m=bin_m,
+    )
 
 
 def _cumtrapz(y: FloatArray, x: FloatArray) -> FloatArray:
