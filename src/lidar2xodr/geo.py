@@ -99,7 +99,7 @@ def trajectory_to_map(trajectory: Trajectory, frame: LocalFrame) -> PoseSeries:
     offset = frame.grid_yaw_offset_rad(trajectory.lat_deg, trajectory.lon_deg)
     half = offset / 2
     turn = np.stack([np.zeros_like(half), np.zeros_like(half), np.sin(half), np.cos(half)], -1)
-    rotation = _quat_multiply(turn, trajectory.orientation_xyzw)
+    rotation = quat_multiply(turn, trajectory.orientation_xyzw)
     position = np.stack([x, y, trajectory.alt_m], axis=-1)
     return PoseSeries(trajectory.time_ns.copy(), position, rotation)
 
@@ -110,10 +110,10 @@ def map_to_enu_orientation(
     """Inverse of the rotation in :func:`trajectory_to_map` (used by the simulator)."""
     half = -frame.grid_yaw_offset_rad(lat_deg, lon_deg) / 2
     turn = np.stack([np.zeros_like(half), np.zeros_like(half), np.sin(half), np.cos(half)], -1)
-    return _quat_multiply(turn, rotation_xyzw)
+    return quat_multiply(turn, rotation_xyzw)
 
 
-def _quat_multiply(a: FloatArray, b: FloatArray) -> FloatArray:
+def quat_multiply(a: FloatArray, b: FloatArray) -> FloatArray:
     """Hamilton product a * b of (..., 4) x, y, z, w quaternions."""
     ax, ay, az, aw = np.moveaxis(np.asarray(a, dtype=np.float64), -1, 0)
     bx, by, bz, bw = np.moveaxis(np.asarray(b, dtype=np.float64), -1, 0)

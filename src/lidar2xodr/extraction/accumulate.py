@@ -18,11 +18,12 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from lidar2xodr.geo import interpolate_poses as geo_interpolate
+from lidar2xodr.geo import quat_multiply
 from lidar2xodr.model import FloatArray, IntArray, PoseSeries, Transform, quat_to_matrix
 
 log = logging.getLogger(__name__)
 
-_SLERP_LINEAR_BELOW = 1e-6  # sin(angle) below which slerp falls back to a normalised lerp
 _GRID_NS = 1_000_000  # slerp grid of the fast path (1 ms)
 _GRID_MIN_POINTS = 10_000  # below this many points the exact per-point slerp is cheap enough
 
@@ -45,21 +46,6 @@ def dot_rows(points_m: FloatArray, vector: FloatArray) -> FloatArray:
     return out
 
 
-def quat_multiply(a: FloatArray, b: FloatArray) -> FloatArray:
-    """Hamilton product ``a * b`` of (..., 4) quaternions in x, y, z, w order."""
-    ax, ay, az, aw = np.moveaxis(np.asarray(a, dtype=np.float64), -1, 0)
-    bx, by, bz, bw = np.moveaxis(np.asarray(b, dtype=np.float64), -1, 0)
-    return np.stack(
-        [
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-            aw * bw - ax * bx - ay * by - az * bz,
-        ],
-        axis=-1,
-    )
-
-
 def poses_in_frame(*, poses: PoseSeries, frame: Transform) -> tuple[FloatArray, FloatArray]:
     """Positions (N, 3) and rotations (N, 4) of the poses in ``frame`` (frame <- map)."""
     position = frame.apply(poses.position_m)
@@ -75,32 +61,7 @@ def interpolate_poses(
 
     Returns positions (N, 3) and unit quaternions (N, 4).
     """
-    if pose_time_ns.shape[0] == 1:
-        n = time_ns.shape[0]
-        return np.repeat(position_m, n, axis=0), np.repeat(rotation_xyzw, n, axis=0)
-    index = np.searchsorted(pose_time_ns, time_ns, side="right") - 1
-    index = np.clip(index, 0, pose_time_ns.shape[0] - 2)
-    t0 = pose_time_ns[index]
-    span = (pose_time_ns[index + 1] - t0).astype(np.float64)
-    u = np.clip((time_ns - t0).astype(np.float64) / np.maximum(span, 1.0), 0.0, 1.0)
-    p0, p1 = position_m[index], position_m[index + 1]
-    position = p0 + u[:, None] * (p1 - p0)
-    return position, _slerp(rotation_xyzw[index], rotation_xyzw[index + 1], u)
-
-
-def _slerp(q0: FloatArray, q1: FloatArray, u: FloatArray) -> FloatArray:
-    dot = np.einsum("ij,ij->i", q0, q1)
-    q1 = np.where(dot[:, None] < 0, -q1, q1)
-    dot = np.clip(np.abs(dot), -1.0, 1.0)
-    angle = np.arccos(dot)
-    sin_angle = np.sin(angle)
-    small = sin_angle < _SLERP_LINEAR_BELOW
-    safe = np.where(small, 1.0, sin_angle)
-    w0 = np.where(small, 1.0 - u, np.sin((1.0 - u) * angle) / safe)
-    w1 = np.where(small, u, np.sin(u * angle) / safe)
-    q = w0[:, None] * q0 + w1[:, None] * q1
-    out: FloatArray = q / np.linalg.norm(q, axis=1, keepdims=True)
-    return out
+    return geo_interpolate(PoseSeries(pose_time_ns, position_m, rotation_xyzw), time_ns)
 
 
 def rotate(quat_xyzw: FloatArray, vectors: FloatArray) -> FloatArray:
