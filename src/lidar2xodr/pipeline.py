@@ -454,7 +454,8 @@ class SegmentOutcome:
     flags: tuple[str, ...] = ()
 
 
-#: A unit of work: (workspace path, segment id) -> outcome; top-level and picklable.
+#: A unit of work: (workspace folder or fsspec URL, segment id) -> outcome; top-level and
+#: picklable (workers on other machines open the workspace through the URL).
 SegmentTask = Callable[[str, str], SegmentOutcome]
 
 
@@ -587,22 +588,26 @@ def run_segments(
     that raises is recorded as failed with the exception text as reason; the run goes on.
     Only this (parent) process writes the manifest, once per outcome as it arrives, so a
     run killed at any time resumes where it stopped. Returns the outcomes of the segments
-    run (skipped ones are not included).
+    run (skipped ones are not included). The workspace may live behind an fsspec URL; the
+    tasks get :attr:`Workspace.location` (the folder or the URL) to open it.
     """
     manifest = workspace.manifest()
     wanted = list(manifest) if segment_ids is None else list(segment_ids)
     unknown = [s for s in wanted if s not in manifest]
     if unknown:
-        raise WorkspaceError(f"{workspace.path}: unknown segments: {', '.join(unknown)}")
+        raise WorkspaceError(f"{workspace.location}: unknown segments: {', '.join(unknown)}")
     todo = [s for s in wanted if force or manifest[s].status not in FINISHED]
     log.info(
-        "%s: %d segments to run, %d skipped", workspace.path, len(todo), len(wanted) - len(todo)
+        "%s: %d segments to run, %d skipped",
+        workspace.location,
+        len(todo),
+        len(wanted) - len(todo),
     )
     outcomes: dict[str, SegmentOutcome] = {}
     if not todo:
         return outcomes
     executor = make_executor(jobs=jobs, scheduler=scheduler, dask_workers=dask_workers)
-    for segment_id, result in executor.run(task, str(workspace.path), todo):
+    for segment_id, result in executor.run(task, workspace.location, todo):
         outcome = result if isinstance(result, SegmentOutcome) else _failure(segment_id, result)
         if outcome.status is SegmentStatus.FAILED:
             workspace.delete_result(segment_id)
@@ -636,8 +641,9 @@ def _record(record: SegmentRecord, outcome: SegmentOutcome) -> SegmentRecord:
 def extract_task(workspace_path: str, segment_id: str) -> SegmentOutcome:
     """The unit of work of paper III-C to III-G: extract one segment, write its result.
 
-    Raises :class:`~lidar2xodr.errors.SegmentError` when the segment cannot be done (the
-    executor records it as failed with that reason).
+    ``workspace_path`` is a folder or an fsspec URL (see :meth:`Workspace.open`). Raises
+    :class:`~lidar2xodr.errors.SegmentError` when the segment cannot be done (the executor
+    records it as failed with that reason).
     """
     from lidar2xodr.extraction import extract_segment
 
@@ -753,7 +759,7 @@ def export_workspace(workspace: Workspace, out: Path, *, accuracy_m: float | Non
 
     manifest = workspace.manifest()
     if not manifest:
-        raise WorkspaceError(f"{workspace.path}: no segments (run segment or build first)")
+        raise WorkspaceError(f"{workspace.location}: no segments (run segment or build first)")
     segments = [workspace.read_segment(s) for s in workspace.segment_ids()]
     results = []
     for segment in segments:

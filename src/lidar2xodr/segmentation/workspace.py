@@ -1,9 +1,16 @@
 """The workspace: one folder holding the segments of a drive and their results (paper III-B).
 
 Segments are independent units of work: a worker reads one segment's inputs and writes one
-result file; only the parent process writes the manifest, so there are no races. Every file
-is written atomically (a temporary file in the same folder, then ``os.replace``), so a run
-killed at any moment leaves only complete files behind.
+result file; only the parent process writes the manifest, so there are no races.
+
+The folder is a local path or any fsspec URL (``memory://ws``, ``file:///data/ws``,
+``s3://bucket/ws`` with s3fs installed ...), so workers on other machines can read their
+segment and write their result through a shared store (issue 4). Every read and write goes
+through the fsspec filesystem of the location. Writes are atomic where the filesystem allows
+it: locally a temporary file in the same folder, then ``os.replace``, so a run killed at any
+moment leaves only complete files behind; elsewhere the content goes to a temporary key next
+to the file, then ``fs.mv``. Object stores make that last-writer-wins, not a rename; that is
+enough because each file has one writer (the parent the manifest, a worker its own result).
 
 Layout::
 
@@ -27,14 +34,17 @@ import json
 import os
 import shutil
 import tempfile
+import uuid
 import zipfile
 from collections.abc import Iterable, Iterator, Mapping
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
-from typing import Any, BinaryIO, Self
+from typing import IO, Any, BinaryIO, Self
 
 import numpy as np
+from fsspec.core import split_protocol, url_to_fs  # type: ignore[import-untyped]
+from fsspec.implementations.local import LocalFileSystem  # type: ignore[import-untyped]
 from numpy.typing import NDArray
 
 from lidar2xodr.config import Config, dump_config, load_config
@@ -57,6 +67,8 @@ from lidar2xodr.model import (
 FORMAT = "lidar2xodr-workspace"
 VERSION = 1
 _ZIP_TIME = (1980, 1, 1, 0, 0, 0)
+#: Bytes a file for a remote store is buffered in memory before spilling to a local temp file.
+_SPOOL_BYTES = 64 * 2**20
 
 
 @dataclass(frozen=True, slots=True)
@@ -97,11 +109,45 @@ class SegmentRecord:
         )
 
 
-class Workspace:
-    """A workspace folder; create it with :meth:`create`, reopen it with :meth:`open`."""
+@dataclass(frozen=True, slots=True)
+class _Location:
+    """Where a workspace lives: the fsspec filesystem, the folder's path on it, how messages
+    name it (the local path or the URL as given) and, for a local folder, its Path."""
 
-    def __init__(self, path: Path, *, config: Config, frame: LocalFrame, info: dict[str, Any]):
-        self._path = path
+    fs: Any
+    root: str
+    shown: str
+    local: Path | None
+
+    @classmethod
+    def of(cls, location: Path | str) -> _Location:
+        text = os.fspath(location)
+        try:
+            fs, root = url_to_fs(text)
+        except (ImportError, ValueError) as err:  # unknown protocol / its package missing
+            raise WorkspaceError(f"{text}: cannot open the workspace location: {err}") from err
+        if isinstance(fs, LocalFileSystem):
+            path = Path(text) if split_protocol(text)[0] is None else Path(root)
+            return cls(fs, root, str(path), path)
+        shown = text.rstrip("/")  # "memory://ws/" -> "memory://ws", but keep "s3://"
+        return cls(fs, root, text if shown.endswith(":") else shown, None)
+
+    def file(self, name: str) -> str:
+        """The filesystem path of ``name`` (``manifest.json``, ``segments/<id>.npz``)."""
+        return f"{self.root.rstrip('/')}/{name}"
+
+    def show(self, name: str) -> str:
+        """``name`` as messages show it (under the path or URL the user gave)."""
+        return str(self.local / name) if self.local is not None else f"{self.shown}/{name}"
+
+
+class Workspace:
+    """A workspace folder or URL; create it with :meth:`create`, reopen it with :meth:`open`."""
+
+    def __init__(
+        self, path: Path | str, *, config: Config, frame: LocalFrame, info: dict[str, Any]
+    ):
+        self._at = _Location.of(path)
         self._config = config
         self._frame = frame
         self._info = info
@@ -111,7 +157,7 @@ class Workspace:
     @classmethod
     def create(
         cls,
-        path: Path,
+        path: Path | str,
         *,
         config: Config,
         frame: LocalFrame,
@@ -119,20 +165,20 @@ class Workspace:
         inputs: Mapping[str, Any] | None = None,
         overwrite: bool = False,
     ) -> Workspace:
-        """A new, empty workspace in ``path`` (created if missing).
+        """A new, empty workspace in ``path`` (a folder or fsspec URL, created if missing).
 
         An existing workspace there is an error unless ``overwrite``; then its segments,
         results and manifest are removed (nothing else in the folder is touched).
         """
-        path = Path(path)
-        if (path / "workspace.json").exists():
+        at = _Location.of(path)
+        if at.fs.exists(at.file("workspace.json")):
             if not overwrite:
-                raise WorkspaceError(f"{path}: already a workspace; use --force to rebuild it")
+                raise WorkspaceError(f"{at.shown}: already a workspace; use --force to rebuild it")
             for sub in ("segments", "results"):
-                shutil.rmtree(path / sub, ignore_errors=True)
-            (path / "manifest.json").unlink(missing_ok=True)
-        (path / "segments").mkdir(parents=True, exist_ok=True)
-        (path / "results").mkdir(exist_ok=True)
+                _remove(at, sub, recursive=True)
+            _remove(at, "manifest.json")
+        at.fs.makedirs(at.file("segments"), exist_ok=True)
+        at.fs.makedirs(at.file("results"), exist_ok=True)
         info: dict[str, Any] = {
             "format": FORMAT,
             "version": VERSION,
@@ -140,34 +186,43 @@ class Workspace:
             "proj": frame.proj_string,
             "inputs": dict(inputs or {}),
         }
-        _write_text(path / "config.toml", dump_config(config))
-        _write_json(path / "network.json", network_to_json(network))
-        _write_json(path / "manifest.json", {"format": FORMAT, "segments": []})
-        _write_json(path / "workspace.json", info)
-        workspace = cls(path, config=config, frame=frame, info=info)
+        _write_text(at, "config.toml", dump_config(config))
+        _write_json(at, "network.json", network_to_json(network))
+        _write_json(at, "manifest.json", {"format": FORMAT, "segments": []})
+        _write_json(at, "workspace.json", info)
+        workspace = cls(at.shown, config=config, frame=frame, info=info)
         workspace._network = network
         return workspace
 
     @classmethod
     def open(cls, path: Path | str) -> Workspace:
-        """The workspace in ``path``; WorkspaceError when the folder is not one."""
-        path = Path(path)
-        info = _read_json(path / "workspace.json", what=f"{path}: not a lidar2xodr workspace")
+        """The workspace in ``path`` (a folder or fsspec URL); WorkspaceError when it is not
+        one."""
+        at = _Location.of(path)
+        info = _read_json(at, "workspace.json", what=f"{at.shown}: not a lidar2xodr workspace")
         if info.get("format") != FORMAT:
             raise WorkspaceError(
-                f"{path}: not a lidar2xodr workspace (format {info.get('format')!r})"
+                f"{at.shown}: not a lidar2xodr workspace (format {info.get('format')!r})"
             )
         try:
-            config = load_config(path / "config.toml")
+            config = _load_config(at)
         except ConfigError as err:
-            raise WorkspaceError(f"{path}: config.toml is invalid: {err}") from err
+            raise WorkspaceError(f"{at.shown}: config.toml is invalid: {err}") from err
         frame = LocalFrame(info["frame"]["lat0_deg"], info["frame"]["lon0_deg"])
-        return cls(path, config=config, frame=frame, info=info)
+        return cls(at.shown, config=config, frame=frame, info=info)
 
     # ----------------------------------------------------------------------- properties
     @property
     def path(self) -> Path:
-        return self._path
+        """The local folder; WorkspaceError for a workspace behind a URL (see location)."""
+        if self._at.local is None:
+            raise WorkspaceError(f"{self._at.shown}: not a local folder")
+        return self._at.local
+
+    @property
+    def location(self) -> str:
+        """The folder or URL as a string; what workers get to :meth:`open` the workspace."""
+        return self._at.shown
 
     @property
     def config(self) -> Config:
@@ -189,12 +244,12 @@ class Workspace:
 
     def mark_segmented(self) -> None:
         self._info = {**self._info, "segmented": True}
-        _write_json(self._path / "workspace.json", self._info)
+        _write_json(self._at, "workspace.json", self._info)
 
     @property
     def network(self) -> OsmNetwork:
         if self._network is None:
-            data = _read_json(self._path / "network.json", what=f"{self._path}: no network")
+            data = _read_json(self._at, "network.json", what=f"{self._at.shown}: no network")
             self._network = network_from_json(data)
         return self._network
 
@@ -203,17 +258,18 @@ class Workspace:
         """Ids of all segments, in time order (the manifest's order)."""
         return list(self.manifest())
 
-    def _segment_file(self, segment_id: str, suffix: str, folder: str = "segments") -> Path:
+    def _segment_file(self, segment_id: str, suffix: str, folder: str = "segments") -> str:
         if not segment_id or "/" in segment_id or segment_id.startswith("."):
-            raise WorkspaceError(f"{self._path}: invalid segment id {segment_id!r}")
-        return self._path / folder / f"{segment_id}{suffix}"
+            raise WorkspaceError(f"{self._at.shown}: invalid segment id {segment_id!r}")
+        return f"{folder}/{segment_id}{suffix}"
 
     def read_segment(self, segment_id: str) -> Segment:
-        path = self._segment_file(segment_id, ".json")
-        return segment_from_json(_read_json(path, what=f"{self._path}: no segment {segment_id!r}"))
+        name = self._segment_file(segment_id, ".json")
+        what = f"{self._at.shown}: no segment {segment_id!r}"
+        return segment_from_json(_read_json(self._at, name, what=what))
 
     def write_segment(self, segment: Segment) -> None:
-        _write_json(self._segment_file(segment.id, ".json"), segment_to_json(segment))
+        _write_json(self._at, self._segment_file(segment.id, ".json"), segment_to_json(segment))
 
     def write_segment_data(self, data: SegmentData) -> None:
         """The segment (JSON) and its poses, extrinsic and points (npz)."""
@@ -228,12 +284,12 @@ class Workspace:
             "intensity": data.intensity,
             "time_ns": data.time_ns,
         }
-        write_npz(self._segment_file(data.segment.id, ".npz"), arrays)
+        _write_npz(self._at, self._segment_file(data.segment.id, ".npz"), arrays)
         self.write_segment(data.segment)
 
     def read_segment_data(self, segment_id: str) -> SegmentData:
         segment = self.read_segment(segment_id)
-        arrays = read_npz(self._segment_file(segment_id, ".npz"))
+        arrays = _read_npz(self._at, self._segment_file(segment_id, ".npz"))
         try:
             parent, child = (str(v) for v in arrays["extrinsic_frames"])
             return SegmentData(
@@ -254,36 +310,38 @@ class Workspace:
                 arrays["time_ns"],
             )
         except (KeyError, ValueError) as err:
-            raise WorkspaceError(f"{self._path}: segment {segment_id!r} data incomplete") from err
+            raise WorkspaceError(
+                f"{self._at.shown}: segment {segment_id!r} data incomplete"
+            ) from err
 
     # ----------------------------------------------------------------------- results
     def write_result(self, result: SegmentResult) -> None:
         """The result of one segment (npz first, then the JSON that marks it complete)."""
         arrays, meta = result_to_files(result)
-        write_npz(self._segment_file(result.segment_id, ".npz", "results"), arrays)
-        _write_json(self._segment_file(result.segment_id, ".json", "results"), meta)
+        _write_npz(self._at, self._segment_file(result.segment_id, ".npz", "results"), arrays)
+        _write_json(self._at, self._segment_file(result.segment_id, ".json", "results"), meta)
 
     def read_result(self, segment_id: str) -> SegmentResult | None:
         """The stored result of a segment, None when it has none."""
-        meta_path = self._segment_file(segment_id, ".json", "results")
-        if not meta_path.exists():
+        meta_name = self._segment_file(segment_id, ".json", "results")
+        if not self._at.fs.exists(self._at.file(meta_name)):
             return None
-        meta = _read_json(meta_path, what=f"{self._path}: result of {segment_id!r}")
-        arrays = read_npz(self._segment_file(segment_id, ".npz", "results"))
+        meta = _read_json(self._at, meta_name, what=f"{self._at.shown}: result of {segment_id!r}")
+        arrays = _read_npz(self._at, self._segment_file(segment_id, ".npz", "results"))
         return result_from_files(arrays, meta)
 
     def delete_result(self, segment_id: str) -> None:
         for suffix in (".json", ".npz"):
-            self._segment_file(segment_id, suffix, "results").unlink(missing_ok=True)
+            _remove(self._at, self._segment_file(segment_id, suffix, "results"))
 
     # ----------------------------------------------------------------------- manifest
     def manifest(self) -> dict[str, SegmentRecord]:
         """Segment id -> record, in time order."""
-        data = _read_json(self._path / "manifest.json", what=f"{self._path}: no manifest")
+        data = _read_json(self._at, "manifest.json", what=f"{self._at.shown}: no manifest")
         try:
             records = [SegmentRecord.from_json(r) for r in data["segments"]]
         except (KeyError, TypeError, ValueError) as err:
-            raise WorkspaceError(f"{self._path}/manifest.json: malformed: {err}") from err
+            raise WorkspaceError(f"{self._at.show('manifest.json')}: malformed: {err}") from err
         return {r.id: r for r in records}
 
     def update_manifest(self, records: Iterable[SegmentRecord]) -> None:
@@ -292,7 +350,8 @@ class Workspace:
         for record in records:
             current[record.id] = record
         _write_json(
-            self._path / "manifest.json",
+            self._at,
+            "manifest.json",
             {"format": FORMAT, "segments": [r.to_json() for r in current.values()]},
         )
 
@@ -302,7 +361,7 @@ class Workspace:
         """Change one record's status (and other fields); returns the new record."""
         record = self.manifest().get(segment_id)
         if record is None:
-            raise WorkspaceError(f"{self._path}: no segment {segment_id!r} in the manifest")
+            raise WorkspaceError(f"{self._at.shown}: no segment {segment_id!r} in the manifest")
         new = replace(record, status=status, reason=reason, **changes)
         self.update_manifest([new])
         return new
@@ -458,26 +517,98 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
         handle.write(data)
 
 
-def _write_text(path: Path, text: str) -> None:
-    atomic_write_bytes(path, text.encode("utf-8"))
+def _write_text(at: _Location, name: str, text: str) -> None:
+    with _atomic_open_at(at, name) as handle:
+        handle.write(text.encode("utf-8"))
 
 
-def _write_json(path: Path, data: Any) -> None:
-    _write_text(path, json.dumps(data, indent=1) + "\n")
+def _write_json(at: _Location, name: str, data: Any) -> None:
+    _write_text(at, name, json.dumps(data, indent=1) + "\n")
 
 
-def _read_json(path: Path, *, what: str) -> Any:
+def _read_json(at: _Location, name: str, *, what: str) -> Any:
     try:
-        return json.loads(path.read_text(encoding="utf-8"))
+        return json.loads(at.fs.cat_file(at.file(name)).decode("utf-8"))
     except FileNotFoundError as err:
-        raise WorkspaceError(f"{what} (missing {path.name})") from err
-    except (OSError, json.JSONDecodeError) as err:
-        raise WorkspaceError(f"{path}: unreadable: {err}") from err
+        raise WorkspaceError(f"{what} (missing {name.rpartition('/')[2]})") from err
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise WorkspaceError(f"{at.show(name)}: unreadable: {err}") from err
+
+
+def _load_config(at: _Location) -> Config:
+    """The workspace's config.toml, read by :func:`lidar2xodr.config.load_config`.
+
+    load_config reads local files only, so a remote config is copied to a temporary folder
+    first; its messages then name the workspace file instead of the copy.
+    """
+    if at.local is not None:
+        return load_config(at.local / "config.toml")
+    with tempfile.TemporaryDirectory(prefix="lidar2xodr-config-") as tmp:
+        copy = Path(tmp) / "config.toml"
+        try:
+            copy.write_bytes(at.fs.cat_file(at.file("config.toml")))
+        except OSError as err:
+            raise ConfigError(f"{at.show('config.toml')}: cannot read config: {err}") from err
+        try:
+            return load_config(copy)
+        except ConfigError as err:
+            raise ConfigError(str(err).replace(str(copy), at.show("config.toml"))) from err
+
+
+@contextmanager
+def _atomic_open_at(at: _Location, name: str) -> Iterator[IO[bytes]]:
+    """:func:`atomic_open` for a workspace file; on a non-local filesystem the content is
+    buffered, written to a temporary key next to the file and moved over it (``fs.mv``)."""
+    if at.local is not None:
+        with atomic_open(Path(at.file(name))) as handle:
+            yield handle
+        return
+    path = at.file(name)
+    parent, _, base = path.rpartition("/")
+    tmp = f"{parent}/.{base}.{uuid.uuid4().hex}.tmp"
+    try:
+        with tempfile.SpooledTemporaryFile(max_size=_SPOOL_BYTES) as buffer:
+            yield buffer
+            buffer.seek(0)
+            with at.fs.open(tmp, "wb") as out:
+                shutil.copyfileobj(buffer, out)
+        at.fs.mv(tmp, path)
+    except BaseException:
+        _remove_path(at, tmp)
+        raise
+
+
+def _remove(at: _Location, name: str, *, recursive: bool = False) -> None:
+    """Delete a workspace file (or folder); nothing when it is missing."""
+    _remove_path(at, at.file(name), recursive=recursive)
+
+
+def _remove_path(at: _Location, path: str, *, recursive: bool = False) -> None:
+    with suppress(FileNotFoundError):
+        at.fs.rm(path, recursive=recursive)
+
+
+def _write_npz(at: _Location, name: str, arrays: Mapping[str, NDArray[Any]]) -> None:
+    with _atomic_open_at(at, name) as handle:
+        _write_npz_to(handle, arrays)
+
+
+def _read_npz(at: _Location, name: str) -> dict[str, NDArray[Any]]:
+    try:
+        with at.fs.open(at.file(name), "rb") as handle:
+            return _load_npz(handle, at.show(name))
+    except FileNotFoundError as err:
+        raise WorkspaceError(f"{at.show(name)}: missing") from err
 
 
 def write_npz(path: Path, arrays: Mapping[str, NDArray[Any]]) -> None:
     """An uncompressed npz with a fixed timestamp (equal data -> equal bytes), atomic."""
-    with atomic_open(path) as handle, zipfile.ZipFile(handle, "w") as archive:
+    with atomic_open(path) as handle:
+        _write_npz_to(handle, arrays)
+
+
+def _write_npz_to(handle: IO[bytes], arrays: Mapping[str, NDArray[Any]]) -> None:
+    with zipfile.ZipFile(handle, "w") as archive:
         for name, array in arrays.items():
             info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_TIME)
             with archive.open(info, "w", force_zip64=True) as member:
@@ -487,9 +618,16 @@ def write_npz(path: Path, arrays: Mapping[str, NDArray[Any]]) -> None:
 def read_npz(path: Path) -> dict[str, NDArray[Any]]:
     """All arrays of an npz file, loaded (no pickles)."""
     try:
-        with np.load(path, allow_pickle=False) as archive:
-            return {name: archive[name] for name in archive.files}
+        return _load_npz(path, str(path))
     except FileNotFoundError as err:
         raise WorkspaceError(f"{path}: missing") from err
+
+
+def _load_npz(source: Path | IO[bytes], shown: str) -> dict[str, NDArray[Any]]:
+    try:
+        with np.load(source, allow_pickle=False) as archive:
+            return {name: archive[name] for name in archive.files}
+    except FileNotFoundError:
+        raise
     except (OSError, ValueError, zipfile.BadZipFile) as err:
-        raise WorkspaceError(f"{path}: unreadable: {err}") from err
+        raise WorkspaceError(f"{shown}: unreadable: {err}") from err
