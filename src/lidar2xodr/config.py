@@ -188,9 +188,13 @@ def profile_for_country(country: str) -> Profile:
 
 def load_config(path: Path | None = None, *, profile: str | None = None) -> Config:
     """Defaults, then a config TOML (sections as in :class:`Config`), then ``profile``."""
-    data: dict[str, Any] = {}
-    if path is not None:
-        data = _parse(_read_text(path), str(path))
+    text = _read_text(path) if path is not None else ""
+    return loads_config(text, where=str(path) if path is not None else "config", profile=profile)
+
+
+def loads_config(text: str, *, where: str, profile: str | None = None) -> Config:
+    """:func:`load_config` from TOML text; ``where`` names its source in error messages."""
+    data: dict[str, Any] = _parse(text, where) if text else {}
     if profile is not None:
         data["profile"] = load_profile(profile).model_dump()
     elif isinstance(data.get("profile"), str):
@@ -201,8 +205,8 @@ def load_config(path: Path | None = None, *, profile: str | None = None) -> Conf
         return Config.model_validate(data)
     except ValidationError as err:
         first = err.errors()[0]
-        where = ".".join(str(p) for p in first["loc"])
-        raise ConfigError(f"{path or 'config'}: {where}: {first['msg']}") from err
+        loc = ".".join(str(p) for p in first["loc"])
+        raise ConfigError(f"{where}: {loc}: {first['msg']}") from err
 
 
 def dump_config(config: Config) -> str:

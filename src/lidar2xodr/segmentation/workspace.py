@@ -47,7 +47,7 @@ from fsspec.core import split_protocol, url_to_fs  # type: ignore[import-untyped
 from fsspec.implementations.local import LocalFileSystem  # type: ignore[import-untyped]
 from numpy.typing import NDArray
 
-from lidar2xodr.config import Config, dump_config, load_config
+from lidar2xodr.config import Config, dump_config, loads_config
 from lidar2xodr.errors import ConfigError, WorkspaceError
 from lidar2xodr.geo import LocalFrame
 from lidar2xodr.model import (
@@ -536,23 +536,12 @@ def _read_json(at: _Location, name: str, *, what: str) -> Any:
 
 
 def _load_config(at: _Location) -> Config:
-    """The workspace's config.toml, read by :func:`lidar2xodr.config.load_config`.
-
-    load_config reads local files only, so a remote config is copied to a temporary folder
-    first; its messages then name the workspace file instead of the copy.
-    """
-    if at.local is not None:
-        return load_config(at.local / "config.toml")
-    with tempfile.TemporaryDirectory(prefix="lidar2xodr-config-") as tmp:
-        copy = Path(tmp) / "config.toml"
-        try:
-            copy.write_bytes(at.fs.cat_file(at.file("config.toml")))
-        except OSError as err:
-            raise ConfigError(f"{at.show('config.toml')}: cannot read config: {err}") from err
-        try:
-            return load_config(copy)
-        except ConfigError as err:
-            raise ConfigError(str(err).replace(str(copy), at.show("config.toml"))) from err
+    """The workspace's config.toml (:func:`lidar2xodr.config.loads_config`)."""
+    try:
+        text = at.fs.cat_file(at.file("config.toml")).decode("utf-8")
+    except (OSError, UnicodeDecodeError) as err:
+        raise ConfigError(f"{at.show('config.toml')}: cannot read config: {err}") from err
+    return loads_config(text, where=at.show("config.toml"))
 
 
 @contextmanager
