@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from lidar2xodr.extraction.clustering import cluster_markings
 
@@ -47,3 +48,29 @@ def test_fragments_of_one_dash_are_merged_and_blobs_dropped() -> None:
     markings, _ = _run(np.concatenate([*pieces, blob]))
     assert len(markings) == 1
     assert 5.5 < markings[0].length_m < 6.1
+
+
+def test_batched_markings_match_one_by_one() -> None:
+    """The batched principal axes and markings equal the per-cluster functions."""
+    from lidar2xodr.extraction.clustering import (
+        PointGroups,
+        marking_from_points,
+        markings_from_groups,
+        principal_direction,
+        principal_directions,
+    )
+
+    rng = np.random.default_rng(3)
+    sets = [
+        rng.normal(size=(n, 3)) * np.array([3.0, 0.1, 0.02]) + rng.normal(size=3) * 10
+        for n in (1, 2, 5, 40, 300)
+    ]
+    groups = PointGroups.of(sets)
+    dirs = principal_directions(groups)
+    batched = markings_from_groups(groups, dirs, [True] * len(sets))
+    for points, d, m in zip(sets, dirs, batched, strict=True):
+        np.testing.assert_allclose(d, principal_direction(points), atol=1e-9)
+        one = marking_from_points(points, d, solid=True)
+        np.testing.assert_allclose(m.centre_m, one.centre_m, atol=1e-9)
+        assert m.length_m == pytest.approx(one.length_m, abs=1e-9)
+        assert m.width_m == pytest.approx(one.width_m, abs=1e-9)

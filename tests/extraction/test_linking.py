@@ -66,3 +66,16 @@ def test_a_missing_dash_breaks_the_chain() -> None:
     keep = np.ones(centres.shape[0], dtype=bool)
     keep[4] = False
     assert len(_link(centres[keep], dirs[keep])) == 3
+
+
+def test_batched_ransac_matches_one_by_one() -> None:
+    """ransac_directions draws and scores like fit_line_ransac called per set in order."""
+    from lidar2xodr.extraction.linking import fit_line_ransac, ransac_directions
+
+    rng = np.random.default_rng(4)
+    sets = [rng.normal(size=(n, 3)) * np.array([2.0, 0.05, 0.01]) for n in (2, 3, 30, 200)]
+    batched = ransac_directions(sets, iterations=40, inlier_m=0.05, rng=np.random.default_rng(0))
+    one_rng = np.random.default_rng(0)
+    for points, d in zip(sets, batched, strict=True):
+        one = fit_line_ransac(points, iterations=40, inlier_m=0.05, rng=one_rng)
+        np.testing.assert_allclose(d, one, atol=1e-9)

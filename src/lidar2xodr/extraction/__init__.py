@@ -34,12 +34,13 @@ from lidar2xodr.errors import SegmentError
 from lidar2xodr.extraction import accumulate as accumulate_step
 from lidar2xodr.extraction import reference_line as ref
 from lidar2xodr.extraction.classify import classify_stripe, resolve_by_rules
-from lidar2xodr.extraction.clustering import cluster_markings, marking_from_points
+from lidar2xodr.extraction.clustering import cluster_markings
 from lidar2xodr.extraction.ground import GroundPlanes, fit_ground_windows, ground_mask
 from lidar2xodr.extraction.linking import (
     chains_from_successors,
     consensus_directions,
     link_markings,
+    rebuilt,
     solid_successors,
     with_ransac_directions,
 )
@@ -314,10 +315,7 @@ def _markings_and_chains(
             min_length_m=params.direction_min_length_m,
             radius_m=params.direction_radius_m,
         )
-        markings = tuple(
-            marking_from_points(m.points_m, d, solid=m.solid)
-            for m, d in zip(markings, dirs, strict=True)
-        )
+        markings = rebuilt(markings, dirs)
         centres = np.array([m.centre_m for m in markings])
         succ = link_markings(
             centres_m=centres,

@@ -8,18 +8,27 @@ as pre-connected chains (their order along the cluster). Clusters wider than
 Directions here are principal axes (SVD); step 5 refits them with a RANSAC line.
 Every direction is oriented towards +x of the segment frame (the driving direction of the
 first timestep): the segment is one OSM edge, which does not turn by 90 degrees.
+
+Speed: the per-cluster work is batched over all clusters (:class:`PointGroups`: points
+sorted by cluster, segment-wise sums with ``np.add.reduceat``, principal axes from one
+stacked ``np.linalg.eigh`` of the 3x3 covariances, quantiles from one sort); a Python loop
+per cluster of small SVDs and percentiles cost more than DBSCAN itself. DBSCAN runs on a
+ball tree: measured 15 ms against 31 ms for sklearn's default k-d tree on the 9 800 marking
+points of the Mid-70 benchmark (50 against 102 ms on the Horizon's 24 000), same labels.
 """
 
 from __future__ import annotations
 
 import logging
+from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 from sklearn.cluster import DBSCAN
 
-from lidar2xodr.model import FloatArray, Marking
+from lidar2xodr.model import FloatArray, IntArray, Marking
 
 log = logging.getLogger(__name__)
 
@@ -28,6 +37,126 @@ _UP = np.array([0.0, 0.0, 1.0])
 _END_M = 0.5  # points this close to a cluster's extreme form its end
 _END_AXIS_M = 4.0  # points this close to the extreme give the end's local direction
 _AXIS_MIN_M = 1.0  # a local direction needs points spread over at least this length
+_QUANTILES = (0.1, 0.5, 0.9)
+_DEGENERATE = 1e-9  # relative eigenvalue gap below which the axis comes from an SVD
+_DBSCAN_TREE = "ball_tree"
+
+
+@dataclass(frozen=True, slots=True)
+class PointGroups:
+    """Non-empty point groups stored back to back: ``points_m[starts[k]:starts[k] + counts[k]]``.
+
+    ``owner``: (N,) group of each point. Built by :meth:`of`.
+    """
+
+    points_m: FloatArray
+    starts: IntArray
+    counts: IntArray
+    owner: IntArray
+
+    @classmethod
+    def of(cls, groups: Sequence[FloatArray]) -> PointGroups:
+        """The groups (each (n_k, 3), n_k >= 1) concatenated."""
+        counts = np.array([g.shape[0] for g in groups], dtype=np.int64)
+        points = np.concatenate(groups) if groups else np.zeros((0, 3))
+        return cls._from_counts(np.asarray(points, dtype=np.float64), counts)
+
+    @classmethod
+    def _from_counts(cls, points_m: FloatArray, counts: IntArray) -> PointGroups:
+        starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
+        owner = np.repeat(np.arange(counts.shape[0], dtype=np.int64), counts)
+        return cls(points_m, starts, counts, owner)
+
+    def parts(self) -> list[FloatArray]:
+        """The groups as (n_k, 3) views."""
+        return np.split(self.points_m, self.starts[1:]) if self.counts.size else []
+
+    def sums(self, values: FloatArray) -> FloatArray:
+        """Per-group sums (K,) of (N,) values."""
+        out: FloatArray = np.add.reduceat(values, self.starts)
+        return out
+
+    def centred(self) -> tuple[FloatArray, list[FloatArray]]:
+        """Group means (K, 3) and the three centred coordinate columns (N,)."""
+        cols = [np.ascontiguousarray(self.points_m[:, j]) for j in range(3)]
+        mean = np.stack([self.sums(c) for c in cols], axis=1) / self.counts[:, None]
+        return mean, [c - mean[:, j].take(self.owner) for j, c in enumerate(cols)]
+
+
+def orient_rows(directions: FloatArray) -> FloatArray:
+    """:func:`orient` of every row of (K, 3) directions."""
+    norm = np.sqrt((directions * directions).sum(axis=1))
+    d = directions / np.maximum(norm, 1e-12)[:, None]
+    out: FloatArray = np.where(d[:, :1] < 0, -d, d)
+    return out
+
+
+def principal_directions(groups: PointGroups) -> FloatArray:
+    """:func:`principal_direction` (K, 3) of every group, batched.
+
+    Principal axis = eigenvector of the largest eigenvalue of the 3x3 scatter matrix (one
+    stacked ``eigh``); groups whose two largest eigenvalues (nearly) coincide take the SVD.
+    """
+    k = groups.counts.shape[0]
+    if k == 0:
+        return np.zeros((0, 3))
+    _, c = groups.centred()
+    scatter = np.empty((k, 3, 3))
+    for i in range(3):
+        for j in range(i, 3):
+            scatter[:, i, j] = scatter[:, j, i] = groups.sums(c[i] * c[j])
+    values, vectors = np.linalg.eigh(scatter)
+    out = orient_rows(vectors[:, :, 2])
+    degenerate = values[:, 2] - values[:, 1] <= _DEGENERATE * np.abs(values[:, 2])
+    for g in np.flatnonzero(degenerate & (groups.counts >= 2)):
+        start = groups.starts[g]
+        out[g] = principal_direction(groups.points_m[start : start + groups.counts[g]])
+    out[groups.counts < 2] = (1.0, 0.0, 0.0)
+    return out
+
+
+def markings_from_groups(
+    groups: PointGroups, directions: FloatArray, solid: Sequence[bool]
+) -> list[Marking]:
+    """:func:`marking_from_points` of every group (directions (K, 3)), batched."""
+    if groups.counts.size == 0:
+        return []
+    mean, c = groups.centred()
+    own = groups.owner
+    d = [np.ascontiguousarray(directions[:, j]) for j in range(3)]
+    along = c[0] * d[0].take(own) + c[1] * d[1].take(own) + c[2] * d[2].take(own)
+    lo = np.minimum.reduceat(along, groups.starts)
+    hi = np.maximum.reduceat(along, groups.starts)
+    side = np.stack([-d[1], d[0], np.zeros_like(d[0])], axis=1)
+    side /= np.maximum(np.sqrt((side * side).sum(axis=1)), 1e-12)[:, None]
+    across = c[0] * side[:, 0].take(own) + c[1] * side[:, 1].take(own)
+    q_lo, q_mid, q_hi = _group_quantiles(groups, across)
+    several = groups.counts > 1
+    width = np.where(several, (q_hi - q_lo) / _INNER_SHARE, 0.0)
+    q_mid = np.where(several, q_mid, 0.0)
+    centre = mean + directions * ((lo + hi) / 2)[:, None] + side * q_mid[:, None]
+    length = hi - lo
+    return [
+        Marking(p, centre[k], directions[k], float(length[k]), float(width[k]), bool(solid[k]))
+        for k, p in enumerate(groups.parts())
+    ]
+
+
+def _group_quantiles(groups: PointGroups, values: FloatArray) -> list[FloatArray]:
+    """10/50/90 % quantiles (K,) per group, numpy's default (linear) method, one sort."""
+    ordered = values[np.lexsort((values, groups.owner))]
+    n = groups.counts
+    out = []
+    for q in _QUANTILES:
+        virtual = (n - 1) * q
+        prev = np.floor(virtual)
+        gamma = virtual - prev
+        first = groups.starts + prev.astype(np.int64)
+        a = ordered.take(first)
+        b = ordered.take(np.minimum(first + 1, groups.starts + n - 1))
+        diff = b - a
+        out.append(np.where(gamma >= 0.5, b - diff * (1 - gamma), a + diff * gamma))
+    return out
 
 
 def mean_rows(points_m: FloatArray) -> FloatArray:
@@ -91,19 +220,28 @@ def cluster_markings(
     """Markings and the chains of solid parts (indices into the markings, in order)."""
     if xyz_m.shape[0] < min_samples:
         return (), ()
-    labels = DBSCAN(eps=eps_m, min_samples=min_samples).fit_predict(xyz_m)
+    dbscan = DBSCAN(eps=eps_m, min_samples=min_samples, algorithm=_DBSCAN_TREE)
+    labels = dbscan.fit_predict(xyz_m)
     labels = merge_collinear(
         xyz_m=xyz_m, labels=labels, gap_m=merge_gap_m, lateral_m=merge_lateral_m
     )
+    clusters = _grouped(xyz_m, labels)
+    directions = principal_directions(clusters)
+    wholes = markings_from_groups(clusters, directions, [False] * clusters.counts.shape[0])
+    long = [w.length_m > solid_min_length_m for w in wholes]
+    part_points: list[list[FloatArray]] = [
+        _split(w.points_m, directions[k], part_length_m, min_samples) if long[k] else []
+        for k, w in enumerate(wholes)
+    ]
+    flat = [p for parts in part_points for p in parts]
+    groups = PointGroups.of(flat)
+    pieces = iter(markings_from_groups(groups, principal_directions(groups), [True] * len(flat)))
     markings: list[Marking] = []
     chains: list[tuple[int, ...]] = []
-    for points in _members(xyz_m, labels):
-        direction = principal_direction(points)
-        whole = marking_from_points(points, direction, solid=False)
-        if whole.length_m > solid_min_length_m:
-            parts = _split(points, direction, part_length_m, min_samples)
+    for k, whole in enumerate(wholes):
+        if long[k]:
             first = len(markings)
-            markings.extend(parts)
+            markings.extend(next(pieces) for _ in part_points[k])
             chains.append(tuple(range(first, len(markings))))
         elif whole.width_m <= max_width_m:
             markings.append(whole)
@@ -111,16 +249,21 @@ def cluster_markings(
     return tuple(markings), tuple(chains)
 
 
-def _members(xyz_m: FloatArray, labels: NDArray[np.int64]) -> list[FloatArray]:
+def _grouped(xyz_m: FloatArray, labels: NDArray[np.int64]) -> PointGroups:
     """Points of each cluster (labels >= 0) in label order, each in input order.
 
     One stable sort instead of a mask per cluster (quadratic in the cluster count).
     """
     valid = np.flatnonzero(labels >= 0)
     order = valid[np.argsort(labels[valid], kind="stable")]
-    sorted_labels = labels[order]
-    cuts = np.flatnonzero(np.diff(sorted_labels)) + 1
-    return np.split(xyz_m[order], cuts) if order.size else []
+    cuts = np.flatnonzero(np.diff(labels[order])) + 1
+    counts = np.diff(np.concatenate([[0], cuts, [order.size]])) if order.size else cuts
+    return PointGroups._from_counts(xyz_m[order], counts.astype(np.int64))
+
+
+def _members(xyz_m: FloatArray, labels: NDArray[np.int64]) -> list[FloatArray]:
+    """Points of each cluster (labels >= 0) in label order, each in input order."""
+    return _grouped(xyz_m, labels).parts()
 
 
 def merge_collinear(
@@ -139,14 +282,8 @@ def merge_collinear(
     ids = np.unique(labels[labels >= 0])
     if ids.size < 2:
         return labels
-    ends, axes, spans, owner = [], [], [], []
-    for k, members in enumerate(_members(xyz_m, labels)):
-        for end, axis, span in _cluster_ends(members):
-            ends.append(end)
-            axes.append(axis)
-            spans.append(span)
-            owner.append(k)
-    end_arr, axis_arr = np.array(ends), np.array(axes)
+    end_arr, axis_arr, spans = _cluster_ends(_grouped(xyz_m, labels))
+    owner = np.arange(end_arr.shape[0]) // 2  # ends 2k (low) and 2k + 1 (high) of cluster k
     parent = np.arange(ids.size)
     for a, b in cKDTree(end_arr).query_pairs(gap_m):
         if owner[a] == owner[b]:
@@ -156,7 +293,7 @@ def merge_collinear(
             _off_axis(end_arr[b], axis_arr[b], end_arr[a]) if spans[b] >= _AXIS_MIN_M else 0.0,
         ]
         if max(spans[a], spans[b]) >= _AXIS_MIN_M and max(offsets) <= lateral_m:
-            ra, rb = _root(parent, owner[a]), _root(parent, owner[b])
+            ra, rb = _root(parent, int(owner[a])), _root(parent, int(owner[b]))
             parent[max(ra, rb)] = min(ra, rb)
     roots = np.array([_root(parent, k) for k in range(ids.size)])
     lookup = np.full(int(labels.max()) + 1, -1, dtype=np.int64)
@@ -165,20 +302,39 @@ def merge_collinear(
     return out
 
 
-def _cluster_ends(points_m: FloatArray) -> list[tuple[FloatArray, FloatArray, float]]:
-    """Both ends of a cluster: point, local unit axis and the length that axis rests on."""
-    direction = principal_direction(points_m)
-    along = (points_m - mean_rows(points_m)) @ direction
-    lo, hi = float(along.min()), float(along.max())
-    out = []
-    for extreme in (lo, hi):
-        tip = points_m[np.abs(along - extreme) <= _END_M]
-        near = points_m[np.abs(along - extreme) <= _END_AXIS_M]
-        near_along = (near - mean_rows(near)) @ direction
-        span = float(near_along.max() - near_along.min()) if near.shape[0] > 1 else 0.0
-        axis = principal_direction(near) if span >= _AXIS_MIN_M else direction
-        out.append((mean_rows(tip), axis, span))
-    return out
+def _cluster_ends(clusters: PointGroups) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Both ends of every cluster: points (2K, 3), local unit axes (2K, 3), the lengths
+    (2K,) those axes rest on; rows 2k and 2k + 1 are the low and high end of cluster k."""
+    k = clusters.counts.shape[0]
+    direction = principal_directions(clusters)
+    _, c = clusters.centred()
+    own = clusters.owner
+    along = sum(c[j] * np.ascontiguousarray(direction[:, j]).take(own) for j in range(3))
+    extremes = (
+        np.minimum.reduceat(along, clusters.starts),
+        np.maximum.reduceat(along, clusters.starts),
+    )
+    ends = np.empty((2 * k, 3))
+    axes = np.repeat(direction, 2, axis=0)
+    spans = np.zeros(2 * k)
+    for e, extreme in enumerate(extremes):
+        off = np.abs(along - extreme.take(own))
+        tip = off <= _END_M
+        tip_count = np.bincount(own[tip], minlength=k)
+        for j in range(3):
+            ends[e::2, j] = np.bincount(own[tip], clusters.points_m[tip, j], k) / tip_count
+        near = off <= _END_AXIS_M
+        top = np.maximum.reduceat(np.where(near, along, -np.inf), clusters.starts)
+        bottom = np.minimum.reduceat(np.where(near, along, np.inf), clusters.starts)
+        spans[e::2] = top - bottom
+        wide = np.flatnonzero(top - bottom >= _AXIS_MIN_M)
+        if wide.size:
+            pick = near & np.isin(own, wide)
+            sub = PointGroups._from_counts(
+                clusters.points_m[pick], np.bincount(own[pick], minlength=k)[wide]
+            )
+            axes[2 * wide + e] = principal_directions(sub)
+    return ends, axes, spans
 
 
 def _off_axis(origin: FloatArray, axis: FloatArray, point: FloatArray) -> float:
@@ -195,16 +351,12 @@ def _root(parent: NDArray[np.int64], k: int) -> int:
 
 def _split(
     points_m: FloatArray, direction: FloatArray, part_length_m: float, min_points: int
-) -> list[Marking]:
-    """Cut a long cluster into parts of about ``part_length_m`` along its axis."""
+) -> list[FloatArray]:
+    """Points of the parts of about ``part_length_m`` along the axis of a long cluster."""
     along = (points_m - mean_rows(points_m)) @ direction
     lo, hi = float(along.min()), float(along.max())
     count = max(2, round((hi - lo) / part_length_m))
     edges = np.linspace(lo, hi, count + 1)
     index = np.clip(np.searchsorted(edges, along, side="right") - 1, 0, count - 1)
-    parts: list[Marking] = []
-    for k in range(count):
-        members = points_m[index == k]
-        if members.shape[0] >= min_points:
-            parts.append(marking_from_points(members, principal_direction(members), solid=True))
-    return parts
+    parts = [points_m[index == k] for k in range(count)]
+    return [p for p in parts if p.shape[0] >= min_points]

@@ -29,7 +29,14 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from lidar2xodr.extraction.clustering import marking_from_points, mean_rows, orient
+from lidar2xodr.extraction.clustering import (
+    PointGroups,
+    markings_from_groups,
+    mean_rows,
+    orient,
+    orient_rows,
+    principal_directions,
+)
 from lidar2xodr.model import FloatArray, IntArray, Marking
 
 log = logging.getLogger(__name__)
@@ -90,14 +97,72 @@ def with_ransac_directions(
 ) -> tuple[Marking, ...]:
     """The markings with their RANSAC line direction (centre, length, width recomputed)."""
     rng = np.random.default_rng(seed)
-    return tuple(
-        marking_from_points(
-            m.points_m,
-            fit_line_ransac(m.points_m, iterations=iterations, inlier_m=inlier_m, rng=rng),
-            solid=m.solid,
-        )
-        for m in markings
+    dirs = ransac_directions(
+        [m.points_m for m in markings], iterations=iterations, inlier_m=inlier_m, rng=rng
     )
+    return rebuilt(markings, dirs)
+
+
+def ransac_directions(
+    points: list[FloatArray], *, iterations: int, inlier_m: float, rng: np.random.Generator
+) -> FloatArray:
+    """:func:`fit_line_ransac` (M, 3) of every point set, batched over the sets.
+
+    Same draws as one call per set in order; the scoring of all sets is one (points x
+    hypotheses) array, the inlier refinement one stacked eigen-decomposition.
+    """
+    out = np.zeros((len(points), 3))
+    big, draws = [], []
+    for k, p in enumerate(points):
+        if p.shape[0] < 3:
+            out[k] = fit_line_ransac(p, iterations=iterations, inlier_m=inlier_m, rng=rng)
+        else:
+            big.append(k)
+            draws.append(rng.integers(0, p.shape[0], size=(iterations, 2)))
+    if not big:
+        return out
+    groups = PointGroups.of([points[k] for k in big])
+    pairs = np.stack(draws) + groups.starts[:, None, None]  # (B, K, 2) global indices
+    a, b = groups.points_m[pairs[..., 0]], groups.points_m[pairs[..., 1]]
+    d = b - a
+    length = np.sqrt((d * d).sum(axis=2))
+    d = d / np.maximum(length, 1e-12)[..., None]
+    dist2 = _grouped_line_distances2(groups, a, d)
+    inside = dist2 < inlier_m**2
+    score = np.add.reduceat(inside.astype(np.int64), groups.starts, axis=0)
+    score[length < 1e-6] = -1
+    best = np.argmax(score, axis=1)
+    keep = inside[np.arange(inside.shape[0]), best.take(groups.owner)]
+    counts = np.bincount(groups.owner[keep], minlength=len(big))
+    chosen = orient_rows(d[np.arange(len(big)), best])
+    refine = np.flatnonzero(counts >= 3)
+    if refine.size:
+        pick = keep & (counts.take(groups.owner) >= 3)
+        sub = PointGroups._from_counts(groups.points_m[pick], counts[refine])
+        chosen[refine] = principal_directions(sub)
+    out[big] = chosen
+    return out
+
+
+def _grouped_line_distances2(groups: PointGroups, a: FloatArray, d: FloatArray) -> FloatArray:
+    """(N, K) squared distances of every point to the K lines (B, K, 3) of its own set."""
+    mean, c = groups.centred()
+    own = groups.owner
+    a = a - mean[:, None, :]
+    along = -(a * d).sum(axis=2).take(own, axis=0)
+    sq = (c[0] * c[0] + c[1] * c[1] + c[2] * c[2])[:, None] + (a * a).sum(axis=2).take(own, axis=0)
+    for j in range(3):
+        cj = c[j][:, None]
+        along = along + cj * d[:, :, j].take(own, axis=0)
+        sq = sq - 2.0 * cj * a[:, :, j].take(own, axis=0)
+    out: FloatArray = sq - along * along
+    return out
+
+
+def rebuilt(markings: tuple[Marking, ...], directions: FloatArray) -> tuple[Marking, ...]:
+    """The markings with new directions (M, 3); centre, length and width recomputed at once."""
+    groups = PointGroups.of([m.points_m for m in markings])
+    return tuple(markings_from_groups(groups, directions, [m.solid for m in markings]))
 
 
 def consensus_directions(
