@@ -141,3 +141,22 @@ def test_node_index_equals_searchsorted() -> None:
         last = grid.span_ns.shape[0] - 1  # the end time belongs to the last interval
         expected = np.minimum(np.searchsorted(grid.nodes_ns, clipped, side="right") - 1, last)
         np.testing.assert_array_equal(np.minimum(_node_index(clipped, grid), last), expected)
+
+
+def test_time_sorted_runs_equal_the_gather_for_any_order() -> None:
+    """Sorted points take the node entries by runs, others by index: bit-identical points."""
+    poses = _turning_poses()
+    rng = np.random.default_rng(9)
+    n = 30_000
+    times = np.sort(rng.integers(poses.time_ns[0] - 10**7, poses.time_ns[-1] + 10**7, n))
+    xyz = rng.uniform(-60, 60, (n, 3)).astype(np.float32)
+    extrinsic = Transform("base_link", "livox", np.array([1.5, 0.1, 1.6]), np.array([0, 0, 0, 1.0]))
+    origin = Transform("map", "segment", poses.position_m[0], poses.rotation_xyzw[0])
+    in_order = accumulate(
+        xyz_sensor_m=xyz, time_ns=times, poses=poses, extrinsic=extrinsic, origin=origin
+    )
+    perm = rng.permutation(n)
+    shuffled = accumulate(
+        xyz_sensor_m=xyz[perm], time_ns=times[perm], poses=poses, extrinsic=extrinsic, origin=origin
+    )
+    np.testing.assert_array_equal(shuffled, in_order[perm])

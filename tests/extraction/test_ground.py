@@ -85,3 +85,23 @@ def test_ground_mask_with_the_known_window_index_is_the_same() -> None:
         ground_mask(xyz_m=pts, planes=planes, inlier_m=0.08, window=window),
         ground_mask(xyz_m=pts, planes=planes, inlier_m=0.08),
     )
+
+
+def test_window_index_equals_clipped_searchsorted_at_the_edges() -> None:
+    """The integer division is checked exactly next to every edge, also one ulp off it."""
+    from lidar2xodr.extraction.ground import window_index
+
+    rng = np.random.default_rng(0)
+    for width_m in (0.1, 5.0, 7.3, 10.0):
+        count = int(rng.integers(1, 60))
+        edges = rng.uniform(-100, 100) + width_m * np.arange(count + 1, dtype=np.float64)
+        along = np.concatenate(
+            [
+                rng.uniform(edges[0] - 5.0, edges[-1] + 5.0, 5000),
+                edges,
+                np.nextafter(edges, -np.inf),
+                np.nextafter(edges, np.inf),
+            ]
+        )
+        expected = np.clip(np.searchsorted(edges, along, side="right") - 1, 0, count - 1)
+        np.testing.assert_array_equal(window_index(along, edges), expected)

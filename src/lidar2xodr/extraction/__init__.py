@@ -133,21 +133,17 @@ def run_extraction(
         )
     with timer.step("ground"):
         planes, ground = _ground(xyz, data, params)
-    # indices instead of boolean masks on the (N, 3) cloud: masks are 3x slower here
-    ground_idx = np.flatnonzero(ground)
-    inten_g = data.intensity[ground_idx]
+    # indices instead of boolean masks on the (N, 3) cloud: masks are 3x slower here; the
+    # reflectivity tests run on all points and are combined with the ground mask (no gather)
     found = _markings_with_retry(
-        sid, xyz, ground_idx, intensity=inten_g, profile=profile, params=params, timer=timer
+        sid, xyz, ground, intensity=data.intensity, profile=profile, params=params, timer=timer
     )
     marking_points, markings, chains, threshold = found
     with timer.step("classify"):
         kinds = [_classify(c, markings, profile, params) for c in chains]
     with timer.step("reference_line"):
-        asphalt = ground_idx[
-            np.flatnonzero(
-                inten_g < reflectivity_value(threshold, diffuse_scale=params.diffuse_scale)
-            )
-        ]
+        dark = data.intensity < reflectivity_value(threshold, diffuse_scale=params.diffuse_scale)
+        asphalt = np.flatnonzero(np.logical_and(dark, ground, out=dark))
         geometry = _reference(
             data,
             markings=markings,
@@ -165,6 +161,7 @@ def run_extraction(
         )
         for kind, border in zip(kinds, geometry.stripe_borders, strict=True)
     ]
+    ground_idx = np.flatnonzero(ground)
     quality: dict[str, float | int | str] = {
         "points_used": int(xyz.shape[0]),
         "ground_points": int(ground_idx.shape[0]),
@@ -249,7 +246,7 @@ def _ground(
 def _markings_with_retry(
     sid: str,
     xyz: FloatArray,
-    ground_idx: np.ndarray,
+    ground: np.ndarray,
     *,
     intensity: np.ndarray,
     profile: Profile,
@@ -263,7 +260,7 @@ def _markings_with_retry(
             bright = select_markings(
                 intensity=intensity, threshold=threshold, diffuse_scale=params.diffuse_scale
             )
-            cand = xyz[ground_idx[np.flatnonzero(bright)]]
+            cand = xyz[np.flatnonzero(np.logical_and(bright, ground, out=bright))]
             cand = cand[
                 remove_radius_outliers(
                     xyz_m=cand,
@@ -590,12 +587,16 @@ def _ground_extent(
     sample = asphalt_m[:: max(1, asphalt_m.shape[0] // _MAX_GROUND_SAMPLE)]
     s, t = guide.to_st(sample)
     index = np.floor((s - s.min()) / bin_m).astype(np.int64)
+    # the bins' members by one sort instead of one mask per bin (percentiles ignore order)
+    order = np.argsort(index, kind="stable")
+    t_sorted = t[order]
+    starts = np.flatnonzero(np.diff(index[order], prepend=-1))
     left, right = [], []
-    for k in np.unique(index):
-        tk = t[index == k]
+    for tk in np.split(t_sorted, starts[1:]):
         if tk.size >= 20:
-            left.append(np.percentile(tk, 99.0))
-            right.append(np.percentile(tk, 1.0))
+            low, high = np.percentile(tk, [1.0, 99.0])
+            left.append(high)
+            right.append(low)
     if not left:
         return None
     return float(np.median(left)), float(np.median(right))

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -87,8 +88,9 @@ def accumulate(
     ``origin``: map <- segment. Points outside the pose span take the nearest pose.
     """
     position, rotation = poses_in_frame(poses=poses, frame=origin.inverse())
-    outside = int(np.count_nonzero((time_ns < poses.time_ns[0]) | (time_ns > poses.time_ns[-1])))
-    if outside:
+    if log.isEnabledFor(logging.DEBUG):
+        early, late = time_ns < poses.time_ns[0], time_ns > poses.time_ns[-1]
+        outside = int(np.count_nonzero(early | late))
         log.debug("%d points outside the pose span take the nearest pose", outside)
     if time_ns.shape[0] < _GRID_MIN_POINTS or len(poses) < 2:
         ext_rot = quat_to_matrix(extrinsic.rotation_xyzw)
@@ -151,7 +153,8 @@ def _grid_transforms(
     t_hi = int(min(time_ns.max(), pose_time_ns[-1]))
     grid = np.arange(t_lo, t_hi, _GRID_NS, dtype=np.int64)
     inner = pose_time_ns[(pose_time_ns > t_lo) & (pose_time_ns < t_hi)]
-    nodes = np.unique(np.concatenate([grid, inner, [t_lo, max(t_hi, t_lo + 1)]]))
+    nodes = np.sort(np.concatenate([grid, inner, [t_lo, max(t_hi, t_lo + 1)]]))
+    nodes = nodes[np.concatenate([[True], nodes[1:] != nodes[:-1]])]  # np.unique, 5x faster
     grid_p, grid_q = interpolate_poses(
         time_ns=nodes, pose_time_ns=pose_time_ns, position_m=position_m, rotation_xyzw=rotation_xyzw
     )
@@ -206,28 +209,53 @@ def _accumulate_on_grid(
     square of that (< 1e-7, 6 micrometres at 60 m). Positions are exact (linear between
     poses, and every pose is a node). Column arithmetic on contiguous (N,) arrays: no
     (N, 3) x (3, 3) products (slow BLAS here) and no (N, 3, 3) temporaries.
+
+    Time-sorted points (the usual case: frames in order) fetch the node entries with
+    ``np.repeat`` over the runs of points per node interval (2x faster than a gather);
+    other orders take the same values by index.
     """
     nodes = grid.nodes_ns
     count = grid.span_ns.shape[0]
-    clipped = np.clip(time_ns, nodes[0], nodes[-1])
-    k = np.clip(_node_index(clipped, grid), 0, count - 1)
-    u = (clipped - nodes.take(k)).astype(np.float64) / grid.span_ns.take(k)
-    cols = [np.ascontiguousarray(xyz_sensor_m[:, j], dtype=np.float64) for j in range(3)]
+    if bool(np.all(time_ns[1:] >= time_ns[:-1])):
+        starts = np.searchsorted(time_ns, nodes[1:count], side="left")
+        runs = np.diff(np.concatenate([[0], starts, [time_ns.shape[0]]]))
+
+        def fetch(table: NDArray[Any]) -> NDArray[Any]:
+            return np.repeat(table[:count], runs)
+
+        # offsets below one node interval (< 2^24 ns) are exact in float32
+        u32 = (time_ns - fetch(nodes)).astype(np.float32)
+        u32 /= fetch(grid.span_ns.astype(np.float32))
+        np.clip(u32, 0.0, 1.0, out=u32)
+    else:
+        clipped = np.clip(time_ns, nodes[0], nodes[-1])
+        k = np.clip(_node_index(clipped, grid), 0, count - 1)
+
+        def fetch(table: NDArray[Any]) -> NDArray[Any]:
+            return table.take(k)
+
+        u = (clipped - nodes.take(k)).astype(np.float32)
+        u32 = u / grid.span_ns.astype(np.float32).take(k)
     cols32 = [np.ascontiguousarray(xyz_sensor_m[:, j], dtype=np.float32) for j in range(3)]
+    # float32 input: a float64 x float32 product casts the columns exactly
+    exact = xyz_sensor_m.dtype == np.float32
+    cols = cols32 if exact else [np.asarray(xyz_sensor_m[:, j], np.float64) for j in range(3)]
     rot_step = grid.rot_step.astype(np.float32)
     shift_step = grid.shift_step.astype(np.float32)
-    u32 = u.astype(np.float32)
     out = np.empty((time_ns.shape[0], 3))
     for i in range(3):
         # node transform in float64; the change towards the next node (below 0.1 m for
         # 1 ms) in float32: its rounding is below 1e-8 m
-        acc = grid.shift[i].take(k)
-        step = shift_step[i].take(k)
+        acc = fetch(grid.shift[i])
+        step = fetch(shift_step[i])
         for j in range(3):
             e = 3 * i + j
-            acc += grid.rot[e].take(k) * cols[j]
-            step += rot_step[e].take(k) * cols32[j]
+            term = fetch(grid.rot[e])
+            term *= cols[j]
+            acc += term
+            term32 = fetch(rot_step[e])
+            term32 *= cols32[j]
+            step += term32
         step *= u32
-        acc += step
-        out[:, i] = acc
+        np.add(acc, step, out=out[:, i])
     return out

@@ -37,6 +37,7 @@ log = logging.getLogger(__name__)
 BoolArray = NDArray[np.bool_]
 _MIN_WINDOW_POINTS = 30
 _KINK_DEG = 2.0
+_EDGE_MARGIN = 1e-7  # window quotients this close to an integer are checked exactly
 _SPARSE_SHARE = 0.1  # windows with fewer points than this share of the median borrow a plane
 
 
@@ -70,24 +71,32 @@ class GroundPlanes:
         ``window``: the points' window index when already known (else computed).
         """
         w = self.window_of(xyz_m) if window is None else window
-        out: FloatArray = -self.offsets_m.take(w)
+        out: FloatArray = self.offsets_m.take(w)
+        np.negative(out, out=out)
         for j in range(3):
-            out += xyz_m[:, j] * np.ascontiguousarray(self.normals[:, j]).take(w)
+            term = np.ascontiguousarray(self.normals[:, j]).take(w)
+            term *= xyz_m[:, j]
+            out += term
         return out
 
 
 def window_index(along_m: FloatArray, edges_m: FloatArray) -> NDArray[np.int64]:
     """``searchsorted(edges_m, along_m, side="right") - 1`` clipped to the windows.
 
-    For equally spaced edges: an integer division, corrected by one where rounding put a
-    point on the wrong side of its edge (exactly the searchsorted result, 3x faster).
+    For equally spaced edges: an integer division; the few points whose quotient lies
+    within 1e-7 of an integer (rounding could put them on the wrong side of their edge,
+    the quotient itself is off by < 1e-12) take the searchsorted result (4x faster).
     """
     count = edges_m.shape[0] - 1
     width = (edges_m[-1] - edges_m[0]) / count
-    guess = np.floor((along_m - edges_m[0]) / width)
-    index: NDArray[np.int64] = np.clip(guess, 0, count - 1).astype(np.int64)
-    index -= (along_m < edges_m.take(index)) & (index > 0)
-    index += (along_m >= edges_m.take(index + 1)) & (index < count - 1)
+    ratio = along_m - edges_m[0]
+    ratio /= width
+    # clipped to [0, count - 1] first, the truncation of astype is the floor
+    index: NDArray[np.int64] = np.clip(ratio, 0, count - 1).astype(np.int64)
+    ratio -= index
+    near = np.flatnonzero((ratio < _EDGE_MARGIN) | (ratio > 1.0 - _EDGE_MARGIN))
+    exact = np.searchsorted(edges_m, along_m.take(near), side="right") - 1
+    index[near] = np.clip(exact, 0, count - 1)
     return index
 
 
@@ -122,7 +131,7 @@ def _fit_sample(
     take = sub.shape[0]
     tri = rng.integers(0, take, size=(iterations, 3))
     a, b, c = sub[tri[:, 0]], sub[tri[:, 1]], sub[tri[:, 2]]
-    normal = np.cross(b - a, c - a)
+    normal = _cross(b - a, c - a)
     norm = np.linalg.norm(normal, axis=1)
     normal = normal / np.maximum(norm, 1e-12)[:, None]
     normal *= np.where(normal[:, 2:3] < 0, -1.0, 1.0)
@@ -130,15 +139,28 @@ def _fit_sample(
     if not level.any():
         return None
     offset = np.einsum("ij,ij->i", normal, a)
-    # (hypotheses x points) with the points' coordinates as rows: 4x faster than pj,kj->pk
-    dist = np.einsum("kj,jp->kp", normal, np.ascontiguousarray(sub.T))
-    dist -= offset[:, None]
+    # (hypotheses x points) with the points' coordinates as rows: 4x faster than pj,kj->pk;
+    # scored in float32 (rounding 2e-5 m at 100 m against the 0.08 m band), refined in float64
+    rows = np.ascontiguousarray(sub.T, dtype=np.float32)
+    dist = np.einsum("kj,jp->kp", normal.astype(np.float32), rows)
+    dist -= offset.astype(np.float32)[:, None]
     np.abs(dist, out=dist)
-    score = np.count_nonzero(dist < inlier_m, axis=1)
+    # inliers per row counted on packed bits (3x faster than a boolean sum along rows)
+    inside = np.packbits(dist < np.float32(inlier_m), axis=1)
+    score = np.bitwise_count(inside).sum(axis=1, dtype=np.int64)
     score[~level] = -1
     best = int(np.argmax(score))
     inliers = sub[np.abs(dot_rows(sub, normal[best]) - offset[best]) < inlier_m]
     return _least_squares_plane(inliers, normal[best], float(offset[best]))
+
+
+def _cross(u: FloatArray, v: FloatArray) -> FloatArray:
+    """Row-wise cross product of (N, 3) arrays: ``np.cross``'s arithmetic, less overhead."""
+    out = np.empty_like(u)
+    out[:, 0] = u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1]
+    out[:, 1] = u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2]
+    out[:, 2] = u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]
+    return out
 
 
 def _least_squares_plane(
@@ -198,13 +220,17 @@ def fit_ground_windows(
 ) -> tuple[GroundPlanes, NDArray[np.int64]]:
     """:func:`fit_ground` plus the window index (N,) of every point (for :func:`ground_mask`)."""
     rng = np.random.default_rng(seed)
-    along = dot_rows(xyz_m, axis)
+    along = _along(xyz_m, axis)
     lo, hi = float(along.min()), float(along.max())
     count = max(1, int(np.ceil((hi - lo) / window_m)))
     edges = lo + window_m * np.arange(count + 1, dtype=np.float64)
     index = window_index(along, edges)
-    # a stable sort of small integers is a radix sort (linear) in numpy
-    small = index.astype(np.int16) if count < np.iinfo(np.int16).max else index
+    # a stable sort of small integers is a radix sort (linear) in numpy; one byte: one pass
+    small = index
+    for narrow in (np.uint8, np.int16):
+        if count <= np.iinfo(narrow).max:
+            small = index.astype(narrow)
+            break
     order = np.argsort(small, kind="stable")
     sizes = np.bincount(index, minlength=count)
     bounds = np.concatenate([[0], np.cumsum(sizes)])
@@ -232,6 +258,15 @@ def fit_ground_windows(
         raise ValueError("no level ground plane in any window")
     nearest = good[np.abs(np.arange(count)[:, None] - good[None, :]).argmin(axis=1)]
     return GroundPlanes(axis, edges, normals[nearest], offsets[nearest]), index
+
+
+def _along(xyz_m: FloatArray, axis: FloatArray) -> FloatArray:
+    """``xyz_m · axis``; the z term is skipped for a horizontal axis (adding z x 0 is exact)."""
+    if float(axis[2]) != 0.0:
+        return dot_rows(xyz_m, axis)
+    out: FloatArray = xyz_m[:, 0] * axis[0]
+    out += xyz_m[:, 1] * axis[1]
+    return out
 
 
 def _drop_kinks(normals: FloatArray, offsets: FloatArray) -> None:
