@@ -51,7 +51,8 @@ from lidar2xodr.geo import LocalFrame, trajectory_to_map
 from lidar2xodr.io.osm import read_osm
 from lidar2xodr.io.rosbag import DriveReader
 from lidar2xodr.model import IntArray, OsmNetwork, PoseSeries
-from lidar2xodr.segmentation.matching import edge_coordinates, match_trajectory
+from lidar2xodr.pipeline import match_poses
+from lidar2xodr.segmentation.matching import edge_coordinates
 from lidar2xodr.simulation.simulate import simulate
 
 HERE = Path(__file__).resolve().parent
@@ -181,24 +182,8 @@ def _far_from_junctions(
 
 # --------------------------------------------------------------------------- matchers
 def ours(drive: Drive, config: Config) -> IntArray:
-    """(a): :func:`match_trajectory` with the defaults, as ``pipeline._match`` passes them."""
-    params = config.segmentation
-    return match_trajectory(
-        drive.poses,
-        drive.network,
-        drive.frame,
-        radius_m=params.match_radius_m,
-        heading_tolerance_deg=params.heading_tolerance_deg,
-        distance_weight=params.distance_weight,
-        heading_weight_m_per_rad=params.heading_weight_m_per_rad,
-        continuity_penalty_m=params.continuity_penalty_m,
-        layer_penalty_m=params.layer_penalty_m,
-        continuity_gap_s=params.continuity_gap_s,
-        along_weight=params.along_weight,
-        branch_penalty_m=params.branch_penalty_m,
-        branch_hops=params.branch_hops,
-        road_classes=config.profile.road_classes,
-    ).edge_index
+    """(a): our matcher with the config defaults, exactly as the pipeline calls it."""
+    return match_poses(drive.poses, drive.network, drive.frame, config=config).edge_index
 
 
 def leuven(

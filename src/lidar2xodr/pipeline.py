@@ -41,7 +41,7 @@ from lidar2xodr.model import (
     Trajectory,
     Transform,
 )
-from lidar2xodr.segmentation.matching import match_trajectory
+from lidar2xodr.segmentation.matching import MatchResult, match_trajectory
 from lidar2xodr.segmentation.reduce import height_mask, lateral_mask
 from lidar2xodr.segmentation.segments import MatchedDrive, build_segments
 from lidar2xodr.segmentation.workspace import SegmentRecord, Workspace, read_npz, write_npz
@@ -105,7 +105,7 @@ def segment_drive(
     read.sort(key=lambda b: int(b.trajectory.time_ns[0]) if len(b.trajectory) else 0)
     frame = _frame_of(read)
     params = config.segmentation
-    drives = [_match(bag, network, frame, params, config) for bag in read]
+    drives = [_match(bag, network, frame, config) for bag in read]
     segments = build_segments(
         [d for _, d in drives],
         network,
@@ -206,15 +206,12 @@ def _frame_of(bags: Sequence[_Bag]) -> LocalFrame:
     return LocalFrame.around(lat, lon)
 
 
-def _match(
-    bag: _Bag,
-    network: OsmNetwork,
-    frame: LocalFrame,
-    params: SegmentationConfig,
-    config: Config,
-) -> tuple[_Bag, MatchedDrive]:
-    poses = trajectory_to_map(bag.trajectory, frame)
-    match = match_trajectory(
+def match_poses(
+    poses: PoseSeries, network: OsmNetwork, frame: LocalFrame, *, config: Config
+) -> MatchResult:
+    """Paper III-B map matching with the config's parameters (the one place that maps them)."""
+    params = config.segmentation
+    return match_trajectory(
         poses,
         network,
         frame,
@@ -230,6 +227,13 @@ def _match(
         branch_hops=params.branch_hops,
         road_classes=config.profile.road_classes,
     )
+
+
+def _match(
+    bag: _Bag, network: OsmNetwork, frame: LocalFrame, config: Config
+) -> tuple[_Bag, MatchedDrive]:
+    poses = trajectory_to_map(bag.trajectory, frame)
+    match = match_poses(poses, network, frame, config=config)
     log.info(
         "%s: %d of %d timesteps matched (%.2f %%)",
         bag.name,

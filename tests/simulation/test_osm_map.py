@@ -12,16 +12,9 @@ from lidar2xodr.io.osm import read_osm
 from lidar2xodr.simulation.osm_map import centre_line_t, write_map
 from lidar2xodr.simulation.road import RoadSpec, build_road
 
-SPEC = RoadSpec(
-    seed=7,
-    length_m=1300.0,
-    exit_at=0.3,
-    entry_at=0.52,
-    lane_drop_at=0.8,
-    radius_m=(900.0, 1200.0),
-    clothoid_factor=(0.5, 0.6),
-    line_length_m=(100.0, 200.0),
-)
+from .roads import ramps_spec
+
+SPEC = ramps_spec(seed=7)
 
 
 @pytest.fixture(scope="module")

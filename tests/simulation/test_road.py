@@ -14,16 +14,9 @@ from lidar2xodr.geometry import eval_cubics, lane_borders_t, road_xyz, sample_pl
 from lidar2xodr.io.opendrive import Arc, Spiral
 from lidar2xodr.simulation.road import RoadSpec, SimRoad, build_road, main_road_ranges
 
-RAMPS = RoadSpec(
-    seed=5,
-    length_m=1300.0,
-    exit_at=0.3,
-    entry_at=0.52,
-    lane_drop_at=0.8,
-    radius_m=(900.0, 1200.0),
-    clothoid_factor=(0.5, 0.6),
-    line_length_m=(100.0, 200.0),
-)
+from .roads import ramps_spec
+
+RAMPS = ramps_spec(seed=5)
 CURVY = RoadSpec(
     seed=6,
     length_m=1500.0,

@@ -16,21 +16,14 @@ from lidar2xodr.geometry import road_xyz, sample_plan_view
 from lidar2xodr.io.opendrive import read_opendrive, write_opendrive
 from lidar2xodr.io.rosbag import DriveReader
 from lidar2xodr.simulation.drive import EgoTruth
-from lidar2xodr.simulation.road import RoadSpec, build_road, main_road_ranges
+from lidar2xodr.simulation.road import build_road, main_road_ranges
 from lidar2xodr.simulation.scenarios import get_scenario, list_scenarios, scenario_names
 from lidar2xodr.simulation.simulate import OUTPUT_FILES, simulate
 
+from .roads import ramps_spec
+
 LENGTH_KM = 0.3
-RAMPS = RoadSpec(
-    seed=5,
-    length_m=1300.0,
-    exit_at=0.3,
-    entry_at=0.52,
-    lane_drop_at=0.8,
-    radius_m=(900.0, 1200.0),
-    clothoid_factor=(0.5, 0.6),
-    line_length_m=(100.0, 200.0),
-)
+RAMPS = ramps_spec(seed=5)
 
 
 def _files(folder: Path) -> dict[str, bytes]:

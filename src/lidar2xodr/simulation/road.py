@@ -481,31 +481,23 @@ def build_road(spec: RoadSpec) -> SimRoad:
     stripes = _stripes(spec, profile, intervals, rng)
     embankment = _embankment(spec, rng)
     frame = LocalFrame(spec.lat0_deg, spec.lon0_deg)
-    base = SimRoad(
-        spec=spec,
-        profile=profile,
-        frame=frame,
-        plan_view=plan_view,
-        elevation=elevation,
-        superelevation=superelevation,
-        intervals=intervals,
-        stripes=stripes,
-        embankment=embankment,
-        ramps=(),
-    )
-    ramps = _ramps(base, spec, profile)
-    road = SimRoad(
-        spec=spec,
-        profile=profile,
-        frame=frame,
-        plan_view=plan_view,
-        elevation=elevation,
-        superelevation=superelevation,
-        intervals=intervals,
-        stripes=stripes,
-        embankment=embankment,
-        ramps=ramps,
-    )
+
+    def with_ramps(ramps: tuple[Ramp, ...]) -> SimRoad:
+        return SimRoad(
+            spec=spec,
+            profile=profile,
+            frame=frame,
+            plan_view=plan_view,
+            elevation=elevation,
+            superelevation=superelevation,
+            intervals=intervals,
+            stripes=stripes,
+            embankment=embankment,
+            ramps=ramps,
+        )
+
+    # the ramps are placed on the road without them, then the road is made with them
+    road = with_ramps(_ramps(with_ramps(()), spec, profile))
     from lidar2xodr.simulation.osm_map import generate_osm
 
     road.attach_osm(generate_osm(road, np.random.default_rng([spec.seed, 0x05A])))
