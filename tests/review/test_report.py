@@ -16,8 +16,7 @@ from click.testing import CliRunner
 from PIL import Image
 
 from lidar2xodr.cli import main
-from lidar2xodr.errors import InputError, WorkspaceError
-from lidar2xodr.review.overview import png_with_title
+from lidar2xodr.errors import WorkspaceError
 from lidar2xodr.review.report import report
 from lidar2xodr.segmentation.workspace import Workspace
 from tests.review import fixture as fx
@@ -158,18 +157,6 @@ def test_segments_without_a_plot_are_left_out_with_a_warning(
     warnings = [r.getMessage() for r in caplog.records]
     assert any(f"no plot for segment {IDS[1]}" in m and "ground plane" in m for m in warnings)
     assert any(f"no plot for segment {IDS[3]}" in m for m in warnings)
-
-
-def test_png_title_entry_and_its_error() -> None:
-    buffer = io.BytesIO()
-    Image.new("RGB", (3, 2), "white").save(buffer, format="PNG")
-    titled = png_with_title(buffer.getvalue(), "lidar2xodr segment-plot a:b")
-    image = Image.open(io.BytesIO(titled))
-    image.load()  # Pillow checks the CRC of every chunk
-    assert image.info["Title"] == "lidar2xodr segment-plot a:b"
-    assert image.size == (3, 2)
-    with pytest.raises(InputError, match=r"not a PNG image \(starts with b'GIF89a"):
-        png_with_title(b"GIF89a" + bytes(20), "x")
 
 
 def test_accuracy_table_against_a_reference(ws: Workspace, tmp_path: Path) -> None:

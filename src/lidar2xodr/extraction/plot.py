@@ -19,6 +19,8 @@ log = logging.getLogger(__name__)
 
 CLASS_COLOURS = {"solid": "#d62728", "dashed": "#1f77b4", "unknown": "#7f7f7f"}
 _ARROW_M = 3.0
+#: The PNG "Title" entry of every segment plot (the report tells its figures apart by it).
+PLOT_TITLE = "lidar2xodr segment-plot {segment_id}"
 
 
 def plot_segment(
@@ -76,7 +78,8 @@ def plot_segment(
     ax.legend(loc="upper left", fontsize=7, markerscale=4)
     fig.tight_layout()
     out_path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out_path)
+    metadata = {"Title": PLOT_TITLE.format(segment_id=result.segment_id)}
+    fig.savefig(out_path, metadata=metadata if out_path.suffix.lower() == ".png" else None)
     plt.close(fig)
     return out_path
 

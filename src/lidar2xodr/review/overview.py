@@ -14,7 +14,6 @@ from __future__ import annotations
 import io
 import logging
 import zipfile
-import zlib
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -23,7 +22,6 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from lidar2xodr.errors import InputError
 from lidar2xodr.geo import interpolate_poses
 from lidar2xodr.model import (
     FloatArray,
@@ -46,7 +44,6 @@ STATUS_COLOURS: Mapping[SegmentStatus, str] = {
 }
 _DPI = 100
 _MAX_PLOT_POINTS = 200_000
-_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 
 def read_poses(workspace: Workspace, segment_id: str) -> PoseSeries | None:
@@ -71,21 +68,6 @@ def to_png(fig: Figure, *, title: str) -> bytes:
     FigureCanvasAgg(fig)
     fig.savefig(buffer, format="png", metadata={"Title": title})
     return buffer.getvalue()
-
-
-def png_with_title(png: bytes, title: str) -> bytes:
-    """``png`` with a "Title" text chunk (``tEXt``, Latin-1) right after its header chunk.
-
-    The PNG specification (W3C, section 11.3.4) allows text chunks anywhere between the
-    header (IHDR) and the image end; every chunk is length, type, data and a CRC-32 of type
-    and data.
-    """
-    if png[:8] != _PNG_SIGNATURE or png[12:16] != b"IHDR":
-        raise InputError(f"not a PNG image (starts with {png[:16]!r}); cannot set its title")
-    header_end = 8 + 12 + int.from_bytes(png[8:12], "big")
-    body = b"tEXt" + b"Title\0" + title.encode("latin-1", errors="replace")
-    chunk = (len(body) - 4).to_bytes(4, "big") + body + zlib.crc32(body).to_bytes(4, "big")
-    return png[:header_end] + chunk + png[header_end:]
 
 
 def overview_png(

@@ -31,7 +31,7 @@ from lidar2xodr.errors import InputError, OpenDriveError, SegmentError, Workspac
 from lidar2xodr.io.opendrive import OpenDrive
 from lidar2xodr.model import FloatArray, SegmentResult, SegmentStatus
 from lidar2xodr.review.html import Table, render_page
-from lidar2xodr.review.overview import overview_png, png_with_title, simple_segment_png
+from lidar2xodr.review.overview import overview_png, simple_segment_png
 from lidar2xodr.segmentation.workspace import SegmentRecord, Workspace, atomic_write_bytes
 
 log = logging.getLogger(__name__)
@@ -49,7 +49,6 @@ RUN_HEADER = (
     *QUALITY_COLUMNS,
     "time_s",
 )
-SEGMENT_PLOT_TITLE = "lidar2xodr segment-plot {segment_id}"
 CANDIDATES_TITLE = "lidar2xodr marking candidates {segment_id}"
 REVIEW_STATUSES = frozenset({SegmentStatus.FAILED, SegmentStatus.FLAGGED})
 _ACCURACY_FIGURES = (
@@ -281,8 +280,7 @@ def segment_png(workspace: Workspace, record: SegmentRecord) -> bytes:
                 raise
             log.info("%s: segment %s: no Fig. 4 (%s)", workspace.path, record.id, err)
             return _candidates_png(workspace, record.id, why=str(err))
-        png = path.read_bytes()
-    return png_with_title(png, SEGMENT_PLOT_TITLE.format(segment_id=record.id))
+        return path.read_bytes()  # its PNG Title: extraction.plot.PLOT_TITLE
 
 
 def _candidates_png(workspace: Workspace, segment_id: str, *, why: str) -> bytes:
