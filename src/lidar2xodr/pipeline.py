@@ -696,16 +696,8 @@ def _neighbour_ids(workspace: Workspace, segment_id: str) -> list[str]:
     segment = workspace.read_segment(segment_id)
     nodes = {segment.edge.from_node, segment.edge.to_node}
     ids = workspace.segment_ids()
-    linked = [
-        other
-        for other in ids
-        if other != segment_id
-        and {
-            workspace.read_segment(other).edge.from_node,
-            workspace.read_segment(other).edge.to_node,
-        }
-        & nodes
-    ]
+    edges = {other: workspace.read_segment(other).edge for other in ids if other != segment_id}
+    linked = [other for other, edge in edges.items() if {edge.from_node, edge.to_node} & nodes]
     if linked:
         return linked
     k = ids.index(segment_id)
