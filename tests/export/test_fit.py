@@ -128,7 +128,10 @@ def test_banded_solver_matches_dense_least_squares() -> None:
     data = np.stack([np.sin(q / 20), np.cos(q / 30) * 3], axis=1) + rng.normal(0, 0.01, (400, 2))
     w = rng.uniform(0.5, 100.0, 400)
     dense = _dense_design(knots, q)
-    expect, *_ = np.linalg.lstsq(dense * np.sqrt(w)[:, None], data * np.sqrt(w)[:, None])
+    bend = _dense_bending(knots) * np.sqrt(fit._BENDING_WEIGHT)
+    design = np.concatenate([dense * np.sqrt(w)[:, None], bend])
+    target = np.concatenate([data * np.sqrt(w)[:, None], np.zeros((len(bend), 2))])
+    expect, *_ = np.linalg.lstsq(design, target)
     values, slopes = fit._hermite_fit(knots, q, data, w)
     assert np.abs(values - expect[0::2]).max() < 1e-7
     assert np.abs(slopes - expect[1::2]).max() < 1e-7
@@ -138,10 +141,62 @@ def test_banded_solver_matches_dense_least_squares() -> None:
     fixed_cols = [0, 1, 16, 17]
     free_cols = [c for c in range(18) if c not in fixed_cols]
     fixed_x = np.stack([held[0][0], held[0][1], held[8][0], held[8][1]])
-    rhs = (data - dense[:, fixed_cols] @ fixed_x) * np.sqrt(w)[:, None]
-    reduced, *_ = np.linalg.lstsq(dense[:, free_cols] * np.sqrt(w)[:, None], rhs)
+    rhs = np.concatenate(
+        [
+            (data - dense[:, fixed_cols] @ fixed_x) * np.sqrt(w)[:, None],
+            -bend[:, fixed_cols] @ fixed_x,
+        ]
+    )
+    reduced, *_ = np.linalg.lstsq(design[:, free_cols], rhs)
     assert hv[0].tolist() == held[0][0].tolist() and hs[8].tolist() == held[8][1].tolist()
     assert np.abs(np.stack([hv, hs], 1).reshape(18, 2)[free_cols] - reduced).max() < 1e-7
+
+
+def _dense_bending(knots: FloatArray) -> FloatArray:
+    """The bending rows of fit._hermite_fit as a dense (R, 2(K+1)) matrix."""
+    start, coef = fit._bending_rows(knots)
+    out = np.zeros((len(start), 2 * len(knots)))
+    for r, (c0, row) in enumerate(zip(start, coef, strict=True)):
+        out[r, c0 : c0 + 4] = row
+    return out
+
+
+def test_bending_rows_give_the_integral_of_the_squared_second_derivative() -> None:
+    # x = q^3 on [0, 2] (one piece) and on [0, 0.5, 2] (two): x'' = 6q, integral 96
+    for knots in (np.array([0.0, 2.0]), np.array([0.0, 0.5, 2.0])):
+        x = np.stack([knots**3, 3 * knots**2], axis=1).ravel()  # (value, slope) per knot
+        assert float(((_dense_bending(knots) @ x) ** 2).sum()) == pytest.approx(96.0)
+
+
+def test_pieces_without_points_stay_determined() -> None:
+    # a 60 m hole in the data spanning several knots: the fit is the stiff continuation
+    knots = np.arange(0.0, 201.0, 10.0)
+    q = np.concatenate([np.arange(0.0, 70.0, 0.5), np.arange(130.0, 200.01, 0.5)])
+    data = np.stack([q, 0.001 * q**2], axis=1)
+    values, _ = fit._hermite_fit(knots, q, data, np.ones(len(q)))
+    assert np.all(np.isfinite(values))
+    assert np.abs(values[:, 1] - 0.001 * knots**2).max() < 0.05
+
+
+def test_an_erratic_stretch_does_not_derail_the_fit(caplog: pytest.LogCaptureFixture) -> None:
+    caplog.set_level("INFO", logger="lidar2xodr.export.fit")
+    # 70 m of a segment result zig-zagging by +-2.5 m (and out of order by +-2 m along the
+    # road) inside a straight 1 km road: the fit used to loop through it until the arc
+    # length re-parametrisation diverged (LinAlgError on the degraded-GNSS drive)
+    rng = np.random.default_rng(0)
+    s = np.arange(0.0, 1000.0, 0.5)
+    xy = np.stack([s, np.zeros_like(s)], axis=1)
+    bad = (s > 400) & (s < 470)
+    zigzag = np.where((np.arange(bad.sum()) // 6) % 2 == 0, 2.5, -2.5)
+    xy[bad, 1] += zigzag + rng.normal(0.0, 0.3, bad.sum())
+    xy[bad, 0] += rng.normal(0.0, 2.0, bad.sum())
+    plan = _fit(xy)
+    assert 999.0 < plan.length_m < 1030.0
+    _assert_c1_and_arc_length(plan)
+    _, y, _ = sample_plan_view(plan.geometries, plan.point_s_m)
+    clean = (s < 350) | (s > 520)
+    assert np.abs(y[clean]).max() < 0.1
+    assert "turning faster than a road" in caplog.text
 
 
 def _dense_design(knots: FloatArray, q: FloatArray) -> FloatArray:

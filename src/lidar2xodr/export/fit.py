@@ -40,6 +40,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import solveh_banded
 from scipy.spatial import cKDTree
+from sklearn.isotonic import isotonic_regression
 
 from lidar2xodr.errors import SegmentError
 from lidar2xodr.geometry import paramPoly3_arc_length, sample_geometry
@@ -49,12 +50,22 @@ from lidar2xodr.model import FloatArray, IntArray
 log = logging.getLogger(__name__)
 
 _DENSE_STEP_M = 0.25  # sampling step of the plan view for projecting map points
-_BAND = 5  # half bandwidth of the normal equations (curvature-jump rows span 3 knots)
-_SMOOTHING_ROW = 1e-6  # row weight of the curvature-jump rows: keeps the system definite
+_BAND = 3  # half bandwidth of the normal equations (a piece couples 4 unknowns)
+# weight of the bending energy against data weights ~1 per 0.5 m point: it smooths only
+# below ~0.5 m wavelength, keeps pieces without data determined (bridged gaps, erratic
+# segment results) and the normal equations definite
+_BENDING_WEIGHT = 1e-4
 _ARC_PANELS = 16  # Gauss-Legendre panels per piece for arc lengths (17 checked points)
 _ARC_MARGIN = 0.9  # share of arc_tolerance_m allowed at the checked points (max in between)
 _GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(10)
 _MAX_ROUNDS = 40
+_MAX_TURN_RAD = 0.3  # see road_like
+_TURN_BASE_M = 2.0
+_TURN_MARGIN_M = 3.0
+_SPIKE_BASE_M = 5.0  # see _spikes
+_SPIKE_M = 1.0
+_FILL_M = 20.0  # kept runs shorter than this between dropped points are dropped too
+_MAX_ARC_GROWTH = 0.1  # a split round may lengthen the curve by this share at most (diverging: x2)
 _SETTLE_ROUNDS = 3  # fit / re-parametrise rounds of the first fit
 _COEFF_EQUAL = 1e-9
 _PROFILE_ROW = 1e-6  # weak pulls that keep profile intervals without data determined
@@ -177,21 +188,20 @@ class _Normal:
         return np.asarray(out, dtype=np.float64)
 
 
-def _curvature_jump_rows(knots: FloatArray) -> tuple[IntArray, FloatArray]:
-    """Rows (h_l h_r) * (x''(i+) - x''(i-)) at interior knots i, on 6 unknowns from 2(i-1).
+def _bending_rows(knots: FloatArray) -> tuple[IntArray, FloatArray]:
+    """Two rows per piece whose squares sum to its bending energy, the integral of x''^2.
 
-    Weighted by ``_SMOOTHING_ROW``, they tie pieces without enough data to their neighbours
-    (the jump of a fitted road is < 1e-3 /m, so their pull on data is < 1e-9 m).
+    On a piece of length h, x'' is linear from a (start) to b (end) and the integral is
+    h/3 (a^2 + ab + b^2) = (sqrt(h/3) (a + b/2))^2 + (sqrt(h/4) b)^2. Rows on the 4 unknowns
+    (value, slope) of the piece's two knots, from 2i.
     """
-    if len(knots) < 3:
-        return np.zeros(0, dtype=np.int64), np.zeros((0, 6))
-    hl, hr = np.diff(knots)[:-1], np.diff(knots)[1:]
-    zero = np.zeros_like(hl)
-    left = np.stack([6 / hl**2, 2 / hl, -6 / hl**2, 4 / hl, zero, zero], 1)
-    right = np.stack([zero, zero, -6 / hr**2, -4 / hr, 6 / hr**2, -2 / hr], 1)
-    coef = (right - left) * (hl * hr)[:, None]
-    start = 2 * np.arange(len(hl), dtype=np.int64)
-    return start, coef
+    h = np.diff(knots)
+    start_x2 = np.stack([-6 / h**2, -4 / h, 6 / h**2, -2 / h], 1)  # x''(start of piece)
+    end_x2 = np.stack([6 / h**2, 2 / h, -6 / h**2, 4 / h], 1)  # x''(end of piece)
+    first = np.sqrt(h / 3)[:, None] * (start_x2 + end_x2 / 2)
+    second = np.sqrt(h / 4)[:, None] * end_x2
+    start = 2 * np.arange(len(h), dtype=np.int64)
+    return np.concatenate([start, start]), np.concatenate([first, second])
 
 
 def _hermite_fit(
@@ -203,14 +213,19 @@ def _hermite_fit(
 ) -> tuple[FloatArray, FloatArray]:
     """Weighted least squares for knot values and slopes; ``data`` (N, D).
 
+    Plus ``_BENDING_WEIGHT`` times the bending energy of the spline (a smoothing spline
+    with a tiny weight): stretches without data take the stiffest continuation instead of
+    an arbitrary one, whatever the data (a single gap of a few pieces made the old system
+    singular and the re-parametrisation diverge).
+
     ``fixed``: knot index -> (value, slope) held exactly (window fits of the merge step).
     """
     n = len(knots)
     normal = _Normal.empty(2 * n, data.shape[1])
     k, b = _basis(knots, q)
     normal.add_rows(2 * k, b, weights, data * weights[:, None])
-    start, coef = _curvature_jump_rows(knots)
-    normal.add_rows(start, coef, np.full(len(start), _SMOOTHING_ROW**2))
+    start, coef = _bending_rows(knots)
+    normal.add_rows(start, coef, np.full(len(start), _BENDING_WEIGHT))
     held: dict[int, FloatArray] = {}
     for i, (value, slope) in (fixed or {}).items():
         held[2 * i], held[2 * i + 1] = value, slope
@@ -309,16 +324,103 @@ def fit_plan_view(
     if len(xy) < 4:
         raise SegmentError(f"reference line with {len(xy)} points: cannot fit a plan view")
     tols = _Tolerances(tolerance_m, residual_window_m, arc_tolerance_m, min_piece_m, max_piece_m)
+    forced = np.asarray(forced_index, dtype=np.int64)
+    try:
+        return _fit_points(xy, w, forced, tols, strict=True)
+    except _DivergedError as err:
+        log.warning("plan view: %s; refitting without the stretches that turn too fast", err)
+    # erratic stretches are left out of the fit and placed on the curve afterwards
+    keep = road_like(xy)
+    keep[forced], keep[0], keep[-1] = True, True, True
+    index = np.flatnonzero(keep)
+    plan = _fit_points(xy[index], w[index], np.searchsorted(index, forced), tols, strict=False)
+    point_s = np.interp(np.arange(len(xy)), index, plan.point_s_m)
+    x, y, _ = sample_sorted(plan.geometries, point_s)
+    residual = np.hypot(x - xy[:, 0], y - xy[:, 1])
+    return PlanFit(plan.geometries, plan.knot_s_m, point_s, residual, plan.forced_s_m)
+
+
+class _DivergedError(Exception):
+    """Splitting pieces lengthened the curve: the points do not follow a road."""
+
+
+def _fit_points(
+    xy: FloatArray, w: FloatArray, forced_index: IntArray, tols: _Tolerances, *, strict: bool
+) -> PlanFit:
+    """:func:`fit_plan_view` of ordered points; ``strict``: see :func:`_split_until_fit`."""
     q = _chord_parameter(xy)
     forced_q = np.unique(np.concatenate([[q[0], q[-1]], q[np.asarray(forced_index, int)]]))
-    knots, forced = _initial_knots(forced_q, max_piece_m)
+    knots, forced = _initial_knots(forced_q, tols.max_piece_m)
     spline = _Spline(knots, *_hermite_fit(knots, q, xy, w), forced)
     spline, q = _settle(spline, q, xy, w, rounds=_SETTLE_ROUNDS)
-    spline, q = _split_until_fit(spline, q, xy, w, tols)
+    spline, q = _split_until_fit(spline, q, xy, w, tols, strict=strict)
     spline, q = _merge_knots(spline, q, xy, w, tols)
     spline, q = _settle(spline, q, xy, w, rounds=1)
-    spline, q = _split_until_fit(spline, q, xy, w, tols)
+    spline, q = _split_until_fit(spline, q, xy, w, tols, strict=strict)
     return _to_plan_fit(spline, q, xy)
+
+
+def road_like(xy: FloatArray) -> NDArray[np.bool_]:
+    """True for points of ``xy`` (N, 2) on a road-like line, False where it turns too fast.
+
+    A road's reference line turns by less than ``_MAX_TURN_RAD`` within ``_TURN_BASE_M``
+    (0.3 rad in 2 m is a radius of 7 m; the tightest ramps have 30 m or more) and has no
+    spikes (:func:`_spikes`). Faster turns and spikes are zig-zags of an erratic segment
+    result (degraded poses, a stripe at the wrong border for a few metres): the points
+    within ``_TURN_MARGIN_M`` of them are left out, and the fit bridges them by its
+    stiffest continuation instead of following them. Used only when the fit through all
+    points diverges (:func:`fit_plan_view`).
+    """
+    out = np.ones(len(xy), dtype=bool)
+    step = np.diff(xy, axis=0)
+    length = np.hypot(step[:, 0], step[:, 1])
+    moving = length > 1e-6
+    if moving.sum() < 3:
+        return out
+    heading = np.unwrap(np.arctan2(step[moving, 1], step[moving, 0]))
+    at = np.concatenate([[0.0], np.cumsum(length)])[:-1][moving] + length[moving] / 2
+    ahead = np.searchsorted(at, at + _TURN_BASE_M, side="right") - 1
+    turn = np.abs(heading[ahead] - heading)
+    q = _chord_parameter(xy)
+    fast = np.union1d(at[turn > _MAX_TURN_RAD], q[_spikes(xy, q)])
+    if fast.size == 0:
+        return out
+    near = np.searchsorted(fast, q)
+    gap = np.minimum(
+        np.abs(q - fast[np.clip(near - 1, 0, fast.size - 1)]),
+        np.abs(fast[np.clip(near, 0, fast.size - 1)] - q),
+    )
+    out[gap <= _TURN_MARGIN_M + _TURN_BASE_M] = False
+    # one erratic stretch, not a sieve: points between dropped ones close together go too
+    dropped = np.flatnonzero(~out)
+    close = np.flatnonzero(np.diff(q[dropped]) < _FILL_M)
+    for a, b in zip(dropped[close], dropped[close + 1], strict=True):
+        out[a:b] = False
+    if out.sum() < 4:
+        return np.ones(len(xy), dtype=bool)
+    log.info(
+        "plan view: %d of %d points on stretches turning faster than a road (> %.1f rad in "
+        "%.0f m) are bridged",
+        int((~out).sum()),
+        len(xy),
+        _MAX_TURN_RAD,
+        _TURN_BASE_M,
+    )
+    return out
+
+
+def _spikes(xy: FloatArray, q: FloatArray) -> NDArray[np.bool_]:
+    """Points farther than ``_SPIKE_M`` from the chord between the points ``_SPIKE_BASE_M``
+    before and after them (a road curve of radius R is L^2 / 8R off a chord of length L:
+    0.4 m for 10 m at R = 30 m)."""
+    back = np.clip(np.searchsorted(q, q - _SPIKE_BASE_M, side="right") - 1, 0, len(q) - 1)
+    ahead = np.clip(np.searchsorted(q, q + _SPIKE_BASE_M, side="left"), 0, len(q) - 1)
+    chord = xy[ahead] - xy[back]
+    rel = xy - xy[back]
+    length = np.hypot(chord[:, 0], chord[:, 1])
+    off = np.abs(chord[:, 0] * rel[:, 1] - chord[:, 1] * rel[:, 0]) / np.maximum(length, 1e-9)
+    out: NDArray[np.bool_] = (off > _SPIKE_M) & (length > _SPIKE_BASE_M)
+    return out
 
 
 def _chord_parameter(xy: FloatArray) -> FloatArray:
@@ -348,13 +450,22 @@ class _Projection:
 
 
 def _project(spline: _Spline, xy: FloatArray, q0: FloatArray) -> _Projection:
-    """Foot points of ``xy`` on the spline, by Newton from ``q0`` (two steps)."""
+    """Foot points of ``xy`` on the spline, by Newton from ``q0`` (two steps).
+
+    The points are ordered along the chain, so their feet are too: the Newton result is
+    replaced by its closest non-decreasing sequence (isotonic regression, unchanged when
+    already ordered). Erratic stretches (a segment whose reference line zig-zags) would
+    otherwise send feet back and forth, the refit would loop through them and the arc
+    length re-parametrisation diverge.
+    """
     q = np.clip(q0, spline.knots[0], spline.knots[-1])
     for _ in range(2):
         diff = _hermite_eval(spline, q) - xy
         tangent = _hermite_eval(spline, q, 1)
         q = q - (diff * tangent).sum(axis=1) / np.maximum((tangent**2).sum(axis=1), 1e-12)
         q = np.clip(q, spline.knots[0], spline.knots[-1])
+    if bool(np.any(q[1:] < q[:-1])):
+        q = np.asarray(isotonic_regression(q), dtype=np.float64)
     diff = xy - _hermite_eval(spline, q)
     tangent = _hermite_eval(spline, q, 1)
     unit = tangent / np.linalg.norm(tangent, axis=1, keepdims=True)
@@ -399,9 +510,22 @@ def _settle(
 
 
 def _split_until_fit(
-    spline: _Spline, q: FloatArray, xy: FloatArray, w: FloatArray, tols: _Tolerances
+    spline: _Spline,
+    q: FloatArray,
+    xy: FloatArray,
+    w: FloatArray,
+    tols: _Tolerances,
+    *,
+    strict: bool,
 ) -> tuple[_Spline, FloatArray]:
-    """Halve every bad piece (longer than 2 ``min_piece_m``) and refit, until none is left."""
+    """Halve every bad piece (longer than 2 ``min_piece_m``) and refit, until none is left.
+
+    A round that makes the curve more than ``_MAX_ARC_GROWTH`` longer raises
+    :class:`_DivergedError` when ``strict``, else it is undone and ends the splitting: a
+    road's length does not change by splitting its pieces, so the new pieces loop through
+    erratic points (a zig-zagging segment result) instead of following a road, and each
+    further round would lengthen them more (the arc-length re-parametrisation diverges).
+    """
     for _ in range(_MAX_ROUNDS):
         proj = _project(spline, xy, q)
         q = proj.q
@@ -409,13 +533,33 @@ def _split_until_fit(
         split = bad[np.diff(spline.knots)[bad] >= 2 * tols.min_piece_m]
         if not len(split):
             break
-        mids = (spline.knots[split] + spline.knots[split + 1]) / 2
-        knots = np.concatenate([spline.knots, mids])
-        mask = np.concatenate([spline.forced, np.zeros(len(mids), dtype=bool)])
-        order = np.argsort(knots, kind="stable")
-        spline, q = _refit(spline, q, knots=knots[order], forced=mask[order], xy=xy, w=w)
-        spline, q = _settle(spline, q, xy, w, rounds=1)
+        finer, finer_q = _split_pieces(spline, q, split, xy, w)
+        before, after = float(_knot_arc(spline)[-1]), float(_knot_arc(finer)[-1])
+        if after <= before * (1.0 + _MAX_ARC_GROWTH):
+            spline, q = finer, finer_q
+            continue
+        message = (
+            f"splitting the pieces between {spline.knots[split[0]]:.0f} and "
+            f"{spline.knots[split[-1] + 1]:.0f} m lengthened the curve from {before:.1f} "
+            f"to {after:.1f} m"
+        )
+        if strict:
+            raise _DivergedError(message)
+        log.warning("plan view: %s; kept the coarser pieces there", message)
+        break
     return spline, q
+
+
+def _split_pieces(
+    spline: _Spline, q: FloatArray, split: IntArray, xy: FloatArray, w: FloatArray
+) -> tuple[_Spline, FloatArray]:
+    """The pieces ``split`` halved, refitted and settled once."""
+    mids = (spline.knots[split] + spline.knots[split + 1]) / 2
+    knots = np.concatenate([spline.knots, mids])
+    mask = np.concatenate([spline.forced, np.zeros(len(mids), dtype=bool)])
+    order = np.argsort(knots, kind="stable")
+    finer, finer_q = _refit(spline, q, knots=knots[order], forced=mask[order], xy=xy, w=w)
+    return _settle(finer, finer_q, xy, w, rounds=1)
 
 
 def _bad_pieces(spline: _Spline, proj: _Projection, tols: _Tolerances) -> IntArray:
