@@ -48,12 +48,13 @@ SENSORS = {"Mid-70": 100_000.0, "Horizon": 240_000.0}
 ROAD = Road(curvature_per_m=1 / 800, vertical_curvature_per_m=1 / 5000, grade=0.02)
 HILLY = Road(curvature_per_m=1 / 800, vertical_curvature_per_m=1 / 2000, grade=0.02)
 LENGTH_M = 150.0
-REPEAT = 3
+REPEAT = 5
 FAR_M = 20.0
 
 
-def time_sensor(points_per_s: float) -> tuple[dict[str, float], float, int, float]:
-    """Best-of-REPEAT step times (s), total (s), points, reference RMSE (m)."""
+def time_sensor(points_per_s: float) -> tuple[dict[str, float], float, float, int, float]:
+    """Step times (s) of the best of REPEAT runs, its total (s), the median total (s),
+    points, reference RMSE (m)."""
     profile = load_profile("de_motorway")
     params = ExtractionConfig()
     sc = Scenario(road=ROAD, length_m=LENGTH_M, points_per_s=points_per_s, seed=11)
@@ -61,15 +62,18 @@ def time_sensor(points_per_s: float) -> tuple[dict[str, float], float, int, floa
     best: dict[str, float] = {}
     best_total = np.inf
     rmse = np.nan
+    totals = []
     for _ in range(REPEAT):
         start = time.perf_counter()
         result, _ = run_extraction(data, profile=profile, params=params)
         total = time.perf_counter() - start
+        totals.append(total)
         if total < best_total:
             best_total = total
             best = {k: float(result.quality.get(f"time_{k}_s", 0.0)) for k in STEPS}
             rmse = float(np.sqrt(np.mean(reference_error(ROAD, result.reference_m) ** 2)))
-    return best, float(best_total), int(data.xyz_sensor_m.shape[0]), rmse
+    median = float(np.median(totals))
+    return best, float(best_total), median, int(data.xyz_sensor_m.shape[0]), rmse
 
 
 def ground_windows() -> list[tuple[str, float, float, float]]:
@@ -106,6 +110,23 @@ def ground_windows() -> list[tuple[str, float, float, float]]:
         h = planes.height_above(xyz)
         name = "one plane per segment" if window > LENGTH_M else f"distance window {window:.0f} m"
         rows.append((name, *_stats(h, asphalt, far)))
+    # what extraction does: planes fitted to an even stride of ground_sample_points
+    stride = max(1, -(-xyz.shape[0] // params.ground_sample_points))
+    planes = fit_ground(
+        xyz_m=xyz[::stride],
+        axis=axis,
+        window_m=params.ground_window_m,
+        iterations=params.ground_ransac_iterations,
+        inlier_m=params.ground_inlier_m,
+        subsample=params.ground_subsample,
+        max_tilt_deg=params.ground_max_tilt_deg,
+        seed=0,
+    )
+    name = (
+        f"distance window {params.ground_window_m:.0f} m, fitted to every {stride}th point "
+        f"({params.ground_sample_points // 1000} k, the default)"
+    )
+    rows.append((name, *_stats(planes.height_above(xyz), asphalt, far)))
     rows.append(_frame_windows(xyz, data.time_ns, asphalt, far, params))
     return rows
 
@@ -160,15 +181,19 @@ def main() -> None:
         f"3 lanes, driven at {SPEED_MPS:.0f} m/s = {drive_s:.1f} s driving time.",
         "Target: total <= 0.02 x driving time per core.",
         "",
+        "Steps and total of the fastest run; the median total shows the spread of this",
+        "shared machine.",
+        "",
         "| sensor | points | " + " | ".join(STEPS) + " | total (s) | real-time factor | "
-        "ref. RMSE (m) |",
-        "|---|---|" + "---|" * len(STEPS) + "---|---|---|",
+        "median total (s) | ref. RMSE (m) |",
+        "|---|---|" + "---|" * len(STEPS) + "---|---|---|---|",
     ]
     for name, rate in SENSORS.items():
-        steps, total, points, rmse = time_sensor(rate)
+        steps, total, median, points, rmse = time_sensor(rate)
         cells = " | ".join(f"{steps[k]:.3f}" for k in STEPS)
         lines.append(
-            f"| {name} | {points} | {cells} | {total:.3f} | {total / drive_s:.3f} | {rmse:.3f} |"
+            f"| {name} | {points} | {cells} | {total:.3f} | {total / drive_s:.3f} | "
+            f"{median:.3f} | {rmse:.3f} |"
         )
         print(name, f"{total:.3f} s", f"RTF {total / drive_s:.3f}")
     lines += [

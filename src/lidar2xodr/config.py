@@ -87,6 +87,7 @@ class ExtractionConfig(_Frozen):
     outlier_min_neighbours: int = 3
     dbscan_eps_m: float = 0.35
     dbscan_min_samples: int = 4
+    dbscan_voxel_m: float = 0.08  # DBSCAN sees one point per voxel (clustering.dbscan_labels)
     solid_min_length_m: float = 12.0
     solid_part_length_m: float = 6.0
     gamma: float = 0.5
@@ -100,7 +101,8 @@ class ExtractionConfig(_Frozen):
     # Additions of the extraction stage (issue 5); not numbers of the paper unless noted.
     diffuse_scale: float = 150.0  # Livox reflectivity 0-150 = 0-100 % diffuse reflectance
     ground_window_m: float = 10.0  # distance window of one RANSAC plane (see ground.py)
-    ground_subsample: int = 1500
+    ground_subsample: int = 1500  # points drawn per window for the RANSAC hypotheses
+    ground_sample_points: int = 50_000  # even stride of the cloud the planes are fitted to
     ground_max_tilt_deg: float = 15.0
     line_ransac_iterations: int = 40
     line_inlier_m: float = 0.1

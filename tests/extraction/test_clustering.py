@@ -74,3 +74,18 @@ def test_batched_markings_match_one_by_one() -> None:
         np.testing.assert_allclose(m.centre_m, one.centre_m, atol=1e-9)
         assert m.length_m == pytest.approx(one.length_m, abs=1e-9)
         assert m.width_m == pytest.approx(one.width_m, abs=1e-9)
+
+
+def test_dbscan_on_voxel_representatives_keeps_the_clusters() -> None:
+    from lidar2xodr.extraction.clustering import dbscan_labels
+
+    rng = np.random.default_rng(5)
+    dense = [_line(rng, x, x + 6, y, 600) for x in (0.0, 18.0) for y in (0.0, 3.75)]
+    sparse = _line(rng, 40.0, 46.0, 0.0, 25)  # a far dash: every point is its own voxel
+    xyz = np.concatenate([*dense, sparse])
+    full = dbscan_labels(xyz, eps_m=0.35, min_samples=4, voxel_m=0.0)
+    thin = dbscan_labels(xyz, eps_m=0.35, min_samples=4, voxel_m=0.08)
+    # the same partition (labels may be numbered differently)
+    pairs = {(int(a), int(b)) for a, b in zip(full, thin, strict=True)}
+    assert len(pairs) == len(set(full.tolist())) == len(set(thin.tolist()))
+    assert len(set(full[:2400].tolist())) == 4

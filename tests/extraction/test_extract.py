@@ -165,3 +165,16 @@ def test_trace_and_quality(profile: Profile) -> None:
     assert result.quality["threshold_used"] == 0.25
     assert trace.marking_points_m.shape[0] == result.quality["marking_points"]
     assert len(trace.markings) == result.quality["markings"]
+
+
+def test_only_candidates_and_an_even_ground_sample_are_accumulated() -> None:
+    from lidar2xodr.extraction import points_to_accumulate
+
+    params = ExtractionConfig(ground_sample_points=1000)
+    intensity = np.full(10_000, 10.0, dtype=np.float32)
+    intensity[[7, 501, 9999]] = 31.0  # above the 20 % retry threshold (30), below 25 %
+    keep, sampled = points_to_accumulate(intensity, params)
+    assert set(keep.tolist()) == set(range(0, 10_000, 10)) | {7, 501, 9999}
+    assert keep[sampled].tolist() == list(range(0, 10_000, 10))
+    small, every = points_to_accumulate(intensity[:900], params)
+    assert small.tolist() == list(range(900)) and every.all()

@@ -34,3 +34,17 @@ def test_isolated_points_are_removed() -> None:
     assert keep[:200].all()
     assert not keep[200:].any()
     assert remove_radius_outliers(xyz_m=np.zeros((0, 3)), radius_m=0.3, min_neighbours=3).size == 0
+
+
+def test_outlier_removal_equals_counting_every_pair() -> None:
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(3)
+    dense = np.stack([rng.uniform(0, 6, 3000), rng.uniform(0, 0.15, 3000), np.zeros(3000)], 1)
+    sparse = rng.uniform([-20.0, -5.0, -0.1], [20.0, 5.0, 0.1], (400, 3))
+    xyz = np.concatenate([dense, sparse, sparse[:50] + 0.2])
+    pairs = cKDTree(xyz).query_pairs(0.3, output_type="ndarray")
+    expected = np.bincount(pairs.ravel(), minlength=xyz.shape[0]) >= 3
+    keep = remove_radius_outliers(xyz_m=xyz, radius_m=0.3, min_neighbours=3)
+    assert keep.tolist() == expected.tolist()
+    assert 0 < (~keep).sum() < 450  # both kinds of points occur

@@ -28,6 +28,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
 from lidar2xodr.config import ExtractionConfig, Profile
 from lidar2xodr.errors import SegmentError
@@ -52,6 +53,7 @@ from lidar2xodr.extraction.markings import (
 from lidar2xodr.extraction.refinement import refine_chains
 from lidar2xodr.model import (
     FloatArray,
+    IntArray,
     Marking,
     MarkingClass,
     SegmentData,
@@ -64,7 +66,7 @@ __all__ = ["ExtractionTrace", "extract_segment", "run_extraction"]
 
 log = logging.getLogger(__name__)
 
-_MAX_GROUND_SAMPLE = 20_000
+_MAX_GROUND_SAMPLE = 10_000
 _WIDTH_TOLERANCE = 0.15  # measured lane widths further off the profile are not used
 
 
@@ -124,26 +126,28 @@ def run_extraction(
     if len(data.poses) == 0:
         raise SegmentError(f"{sid}: no poses")
     with timer.step("accumulate"):
+        keep, sampled = points_to_accumulate(data.intensity, params)
         xyz = accumulate_step.accumulate(
-            xyz_sensor_m=data.xyz_sensor_m,
-            time_ns=data.time_ns,
+            xyz_sensor_m=data.xyz_sensor_m[keep],
+            time_ns=data.time_ns[keep],
             poses=data.poses,
             extrinsic=data.extrinsic,
             origin=data.segment.origin,
         )
+        intensity = data.intensity[keep]
     with timer.step("ground"):
-        planes, ground = _ground(xyz, data, params)
+        planes, ground = _ground(xyz, sampled, data, params)
     # indices instead of boolean masks on the (N, 3) cloud: masks are 3x slower here; the
-    # reflectivity tests run on all points and are combined with the ground mask (no gather)
+    # reflectivity tests run on all accumulated points, combined with the ground mask
     found = _markings_with_retry(
-        sid, xyz, ground, intensity=data.intensity, profile=profile, params=params, timer=timer
+        sid, xyz, ground, intensity=intensity, profile=profile, params=params, timer=timer
     )
     marking_points, markings, chains, threshold = found
     with timer.step("classify"):
         kinds = [_classify(c, markings, profile, params) for c in chains]
     with timer.step("reference_line"):
-        dark = data.intensity < reflectivity_value(threshold, diffuse_scale=params.diffuse_scale)
-        asphalt = np.flatnonzero(np.logical_and(dark, ground, out=dark))
+        dark = intensity < reflectivity_value(threshold, diffuse_scale=params.diffuse_scale)
+        asphalt = np.flatnonzero(dark & ground & sampled)
         geometry = _reference(
             data,
             markings=markings,
@@ -161,10 +165,12 @@ def run_extraction(
         )
         for kind, border in zip(kinds, geometry.stripe_borders, strict=True)
     ]
-    ground_idx = np.flatnonzero(ground)
+    ground_idx = np.flatnonzero(ground & sampled)
     quality: dict[str, float | int | str] = {
-        "points_used": int(xyz.shape[0]),
-        "ground_points": int(ground_idx.shape[0]),
+        "points_used": int(data.xyz_sensor_m.shape[0]),
+        "points_accumulated": int(xyz.shape[0]),
+        "ground_sample_points": int(np.count_nonzero(sampled)),
+        "ground_points_in_sample": int(ground_idx.shape[0]),
         "marking_points": int(marking_points.shape[0]),
         "markings": len(markings),
         "stripes": len(chains),
@@ -217,17 +223,42 @@ def _paint_width(markings: Sequence[Marking], chain: Sequence[int]) -> float:
     return float(np.average(widths, weights=weights))
 
 
-# --------------------------------------------------------------------------- steps 2-6
+# --------------------------------------------------------------------------- steps 1-6
+def points_to_accumulate(
+    intensity: NDArray[np.float32], params: ExtractionConfig
+) -> tuple[IntArray, NDArray[np.bool_]]:
+    """Indices of the points worth de-skewing, and which of them form the ground sample.
+
+    Only two kinds of points are ever used after step 1 (paper III-C): marking candidates
+    (reflectivity at or above the lower of the two thresholds, ~5 % of a motorway cloud)
+    and the points the ground planes are fitted to. RANSAC draws ``ground_subsample``
+    points per window anyway, so the planes come from an even stride of the cloud
+    (``ground_sample_points``, default 50 k; every point when the cloud is smaller). The
+    ground test (inlier or below) is then applied to the candidates only: the result for
+    them is the paper's, at a fraction of the cost (the Horizon's 1 M points per 5 s).
+    """
+    count = intensity.shape[0]
+    stride = max(1, -(-count // params.ground_sample_points))
+    lowest = min(params.reflectivity_threshold, params.reflectivity_retry_threshold)
+    wanted = select_markings(
+        intensity=intensity, threshold=lowest, diffuse_scale=params.diffuse_scale
+    )
+    wanted[::stride] = True
+    keep: IntArray = np.flatnonzero(wanted)
+    return keep, keep % stride == 0
+
+
 def _ground(
-    xyz: FloatArray, data: SegmentData, params: ExtractionConfig
+    xyz: FloatArray, sampled: NDArray[np.bool_], data: SegmentData, params: ExtractionConfig
 ) -> tuple[GroundPlanes, np.ndarray]:
+    """Planes fitted to the ``sampled`` points; the ground mask (N,) of all ``xyz``."""
     seg_pos = data.segment.origin.inverse().apply(data.poses.position_m)
     chord = (seg_pos[-1] - seg_pos[0]) * np.array([1.0, 1.0, 0.0])
     norm = float(np.linalg.norm(chord))
     axis = chord / norm if norm > 1.0 else np.array([1.0, 0.0, 0.0])
     try:
-        planes, window = fit_ground_windows(
-            xyz_m=xyz,
+        planes, _ = fit_ground_windows(
+            xyz_m=xyz[sampled],
             axis=axis,
             window_m=params.ground_window_m,
             iterations=params.ground_ransac_iterations,
@@ -238,9 +269,7 @@ def _ground(
         )
     except ValueError as err:
         raise SegmentError(f"{data.segment.id}: {err}") from err
-    return planes, ground_mask(
-        xyz_m=xyz, planes=planes, inlier_m=params.ground_inlier_m, window=window
-    )
+    return planes, ground_mask(xyz_m=xyz, planes=planes, inlier_m=params.ground_inlier_m)
 
 
 def _markings_with_retry(
@@ -293,6 +322,7 @@ def _markings_and_chains(
             max_width_m=params.max_marking_width_m,
             merge_gap_m=params.merge_gap_m,
             merge_lateral_m=params.merge_lateral_m,
+            voxel_m=params.dbscan_voxel_m,
         )
     if not markings:
         return (), ()

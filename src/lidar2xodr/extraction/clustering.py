@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 from sklearn.cluster import DBSCAN
 
+from lidar2xodr.extraction.markings import voxel_groups
 from lidar2xodr.model import FloatArray, IntArray, Marking
 
 log = logging.getLogger(__name__)
@@ -40,6 +41,7 @@ _AXIS_MIN_M = 1.0  # a local direction needs points spread over at least this le
 _QUANTILES = (0.1, 0.5, 0.9)
 _DEGENERATE = 1e-9  # relative eigenvalue gap below which the axis comes from an SVD
 _DBSCAN_TREE = "ball_tree"
+_DBSCAN_LEAF = 10  # measured 0.032 s against 0.037 s for the default 30 (Horizon benchmark)
 
 
 @dataclass(frozen=True, slots=True)
@@ -143,8 +145,13 @@ def markings_from_groups(
 
 
 def _group_quantiles(groups: PointGroups, values: FloatArray) -> list[FloatArray]:
-    """10/50/90 % quantiles (K,) per group, numpy's default (linear) method, one sort."""
-    ordered = values[np.lexsort((values, groups.owner))]
+    """10/50/90 % quantiles (K,) per group, numpy's default (linear) method.
+
+    The points are ordered by value, then (stably) by group: the same order of values as
+    ``np.lexsort((values, owner))``, 7x faster since the group sort is a radix sort.
+    """
+    by_value = np.argsort(values)
+    ordered = values.take(by_value[stable_order(groups.owner.take(by_value))])
     n = groups.counts
     out = []
     for q in _QUANTILES:
@@ -216,12 +223,15 @@ def cluster_markings(
     max_width_m: float,
     merge_gap_m: float,
     merge_lateral_m: float,
+    voxel_m: float = 0.0,
 ) -> tuple[tuple[Marking, ...], tuple[tuple[int, ...], ...]]:
-    """Markings and the chains of solid parts (indices into the markings, in order)."""
+    """Markings and the chains of solid parts (indices into the markings, in order).
+
+    ``voxel_m``: DBSCAN sees one point per voxel of this size (see :func:`dbscan_labels`).
+    """
     if xyz_m.shape[0] < min_samples:
         return (), ()
-    dbscan = DBSCAN(eps=eps_m, min_samples=min_samples, algorithm=_DBSCAN_TREE)
-    labels = dbscan.fit_predict(xyz_m)
+    labels = dbscan_labels(xyz_m, eps_m=eps_m, min_samples=min_samples, voxel_m=voxel_m)
     labels = merge_collinear(
         xyz_m=xyz_m, labels=labels, gap_m=merge_gap_m, lateral_m=merge_lateral_m
     )
@@ -249,13 +259,50 @@ def cluster_markings(
     return tuple(markings), tuple(chains)
 
 
+def dbscan_labels(
+    xyz_m: FloatArray, *, eps_m: float, min_samples: int, voxel_m: float
+) -> NDArray[np.int64]:
+    """scikit-learn's DBSCAN label (N,) of every point; -1 for noise.
+
+    With ``voxel_m`` > 0 DBSCAN runs on one representative per occupied voxel (its first
+    point) and every point takes its voxel's label. DBSCAN's cost grows with the number of
+    neighbour pairs, i.e. with the square of the density: a Horizon segment's 24 000
+    marking points have 42 neighbours each within 0.35 m. Voxels of 0.08 m (a quarter of
+    ``eps_m``) keep 14 400 of them; on the benchmark segments the clusters are the same
+    (adjusted Rand index 1.000 Horizon, 0.994 Mid-70, where a few sparse far points turn
+    to noise), at 0.025 instead of 0.057 s. Sparse points are their own voxel: DBSCAN
+    sees them unchanged.
+    """
+    dbscan = DBSCAN(
+        eps=eps_m, min_samples=min_samples, algorithm=_DBSCAN_TREE, leaf_size=_DBSCAN_LEAF
+    )
+    if voxel_m <= 0.0:
+        out: NDArray[np.int64] = dbscan.fit_predict(xyz_m).astype(np.int64)
+        return out
+    voxel, first, _ = voxel_groups(xyz_m, voxel_m)
+    labels: NDArray[np.int64] = dbscan.fit_predict(xyz_m[first]).astype(np.int64)
+    return labels.take(voxel)
+
+
+def stable_order(keys: IntArray) -> IntArray:
+    """``np.argsort(keys, kind="stable")`` of non-negative integers, as a radix sort.
+
+    numpy sorts integers of 16 bits or less stably by radix (linear); wider ones by timsort.
+    """
+    small: NDArray[np.integer] = keys
+    if keys.size and int(keys.max()) <= np.iinfo(np.int16).max and int(keys.min()) >= 0:
+        small = keys.astype(np.int16)
+    out: IntArray = np.argsort(small, kind="stable")
+    return out
+
+
 def _grouped(xyz_m: FloatArray, labels: NDArray[np.int64]) -> PointGroups:
     """Points of each cluster (labels >= 0) in label order, each in input order.
 
     One stable sort instead of a mask per cluster (quadratic in the cluster count).
     """
     valid = np.flatnonzero(labels >= 0)
-    order = valid[np.argsort(labels[valid], kind="stable")]
+    order = valid[stable_order(labels[valid])]
     cuts = np.flatnonzero(np.diff(labels[order])) + 1
     counts = np.diff(np.concatenate([[0], cuts, [order.size]])) if order.size else cuts
     return PointGroups._from_counts(xyz_m[order], counts.astype(np.int64))

@@ -44,6 +44,7 @@ log = logging.getLogger(__name__)
 _MIN_AHEAD_M = 0.5
 _CONSENSUS_NEAREST = 5
 _MIN_LINK_M = 1.0
+_SCORE_POINTS = 96  # hypotheses are scored on an even stride of at most this many points
 
 
 def fit_line_ransac(
@@ -51,8 +52,10 @@ def fit_line_ransac(
 ) -> FloatArray:
     """Unit direction (3,) of the best RANSAC line through (N, 3) points, oriented to +x.
 
-    All point pairs hypotheses are scored at once; the winner is refined by the principal
-    axis of its inliers.
+    All point-pair hypotheses are scored at once on an even stride of at most
+    ``_SCORE_POINTS`` of the points (a Horizon dash has ~300: scoring them all cost more
+    than DBSCAN, and 96 points rank 40 lines as well); the winner is refined by the
+    principal axis of its inliers among all points.
     """
     n = points_m.shape[0]
     if n < 3:
@@ -62,11 +65,13 @@ def fit_line_ransac(
     d = b - a
     length = np.linalg.norm(d, axis=1)
     d = d / np.maximum(length, 1e-12)[:, None]
-    dist2 = _line_distances2(points_m, a, d)
-    score = (dist2 < inlier_m**2).sum(axis=0)
+    sample = points_m[:: _score_stride(n)]
+    score = (_line_distances2(sample, a, d) < inlier_m**2).sum(axis=0)
     score[length < 1e-6] = -1
     best = int(np.argmax(score))
-    inliers = points_m[dist2[:, best] < inlier_m**2]
+    inliers = points_m[
+        _line_distances2(points_m, a[best : best + 1], d[best : best + 1])[:, 0] < inlier_m**2
+    ]
     if inliers.shape[0] < 3:
         return orient(d[best])
     _, _, vt = np.linalg.svd(inliers - mean_rows(inliers), full_matrices=False)
@@ -108,8 +113,9 @@ def ransac_directions(
 ) -> FloatArray:
     """:func:`fit_line_ransac` (M, 3) of every point set, batched over the sets.
 
-    Same draws as one call per set in order; the scoring of all sets is one (points x
-    hypotheses) array, the inlier refinement one stacked eigen-decomposition.
+    Same draws and scoring sample as one call per set in order; the scoring of all sets is
+    one (sampled points x hypotheses) array, the inlier refinement one stacked
+    eigen-decomposition.
     """
     out = np.zeros((len(points), 3))
     big, draws = [], []
@@ -127,14 +133,16 @@ def ransac_directions(
     d = b - a
     length = np.sqrt((d * d).sum(axis=2))
     d = d / np.maximum(length, 1e-12)[..., None]
-    dist2 = _grouped_line_distances2(groups, a, d)
-    inside = dist2 < inlier_m**2
-    score = np.add.reduceat(inside.astype(np.int64), groups.starts, axis=0)
+    sample = PointGroups.of([points[k][:: _score_stride(points[k].shape[0])] for k in big])
+    inside = _grouped_line_distances2(sample, a, d) < inlier_m**2
+    score = np.add.reduceat(inside.astype(np.int64), sample.starts, axis=0)
     score[length < 1e-6] = -1
     best = np.argmax(score, axis=1)
-    keep = inside[np.arange(inside.shape[0]), best.take(groups.owner)]
+    rows = np.arange(len(big))
+    best_a, best_d = a[rows, best][:, None, :], d[rows, best][:, None, :]
+    keep = _grouped_line_distances2(groups, best_a, best_d)[:, 0] < inlier_m**2
     counts = np.bincount(groups.owner[keep], minlength=len(big))
-    chosen = orient_rows(d[np.arange(len(big)), best])
+    chosen = orient_rows(d[rows, best])
     refine = np.flatnonzero(counts >= 3)
     if refine.size:
         pick = keep & (counts.take(groups.owner) >= 3)
@@ -142,6 +150,11 @@ def ransac_directions(
         chosen[refine] = principal_directions(sub)
     out[big] = chosen
     return out
+
+
+def _score_stride(count: int) -> int:
+    """Stride of the even scoring sample of ``count`` points (:func:`fit_line_ransac`)."""
+    return max(1, -(-count // _SCORE_POINTS))
 
 
 def _grouped_line_distances2(groups: PointGroups, a: FloatArray, d: FloatArray) -> FloatArray:

@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from lidar2xodr.model import FloatArray
+from lidar2xodr.model import FloatArray, IntArray
 
 BoolArray = NDArray[np.bool_]
 
@@ -31,14 +31,39 @@ def select_markings(
     return mask
 
 
+def voxel_groups(xyz_m: FloatArray, size_m: float) -> tuple[IntArray, IntArray, IntArray]:
+    """Cubic voxels of edge ``size_m``: voxel (N,) of each point, first point and count per voxel.
+
+    Voxels are numbered in the order of their keys (deterministic for given points).
+    """
+    cell = np.floor((xyz_m - xyz_m.min(axis=0)) / size_m).astype(np.int64)
+    span = cell.max(axis=0) + 1
+    key = (cell[:, 0] * span[1] + cell[:, 1]) * span[2] + cell[:, 2]
+    _, first, voxel, counts = np.unique(
+        key, return_index=True, return_inverse=True, return_counts=True
+    )
+    return voxel.ravel().astype(np.int64), first.astype(np.int64), counts.astype(np.int64)
+
+
 def remove_radius_outliers(*, xyz_m: FloatArray, radius_m: float, min_neighbours: int) -> BoolArray:
     """Keep points with at least ``min_neighbours`` other points within ``radius_m`` (3D).
 
-    Neighbours are counted from one k-d tree pair query (3x faster here than a ball query
-    per point).
+    Exact, and cheap on dense paint: two points in one voxel of edge ``radius_m / sqrt(3)``
+    are closer than ``radius_m``, so every point of a voxel holding more than
+    ``min_neighbours`` points is kept without a search. Only the others are looked up in a
+    k-d tree (their ``min_neighbours + 1`` nearest, themselves included, bounded by the
+    radius): on a Horizon segment that is a small share of the 24 000 candidates.
     """
     if xyz_m.shape[0] == 0:
         return np.zeros(0, dtype=bool)
-    pairs = cKDTree(xyz_m).query_pairs(radius_m, output_type="ndarray")
-    mask: BoolArray = np.bincount(pairs.ravel(), minlength=xyz_m.shape[0]) >= min_neighbours
+    voxel, _, counts = voxel_groups(xyz_m, radius_m / np.sqrt(3.0) * (1.0 - 1e-9))
+    mask: BoolArray = counts.take(voxel) > min_neighbours
+    doubt = np.flatnonzero(~mask)
+    if doubt.size:
+        dist, _ = cKDTree(xyz_m).query(
+            xyz_m[doubt],
+            k=min_neighbours + 1,
+            distance_upper_bound=float(np.nextafter(radius_m, np.inf)),
+        )
+        mask[doubt] = np.isfinite(dist.reshape(doubt.size, -1)[:, -1])
     return mask
