@@ -261,3 +261,25 @@ def test_extract_task_runs_extraction_and_writes_the_result(
     record = ws.manifest()["w5-e0-f"]
     assert (record.status, record.reason) == (SegmentStatus.FAILED, "w5-e0-f: too few points")
     assert json.loads((ws.path / "manifest.json").read_text())["format"] == "lidar2xodr-workspace"
+
+
+def test_a_segment_a_lane_off_both_neighbours_gets_a_second_chance(
+    built: Path, tmp_path: Path
+) -> None:
+    from lidar2xodr.pipeline import _neighbour_ids, _off_by_lane
+
+    ws = copy_of(built, tmp_path)
+    middle = next(s for s in ws.segment_ids() if len(_neighbour_ids(ws, s)) >= 2)
+    line = np.stack([np.arange(-100.0, 1100.0, 0.5), np.zeros(2400), np.zeros(2400)], axis=1)
+
+    def result(segment_id: str, shift_m: float) -> SegmentResult:
+        moved = line + np.array([0.0, shift_m, 0.0])
+        return SegmentResult(segment_id, moved, {}, np.array([3.75]), (), {})
+
+    for other in _neighbour_ids(ws, middle):
+        ws.write_result(result(other, 0.0))
+    for shift_m, expected in ((0.0, False), (0.3, False), (3.75, True), (-3.75, True)):
+        assert _off_by_lane(ws, result(middle, shift_m), min_offset_m=1.875) is expected
+    # with one neighbour only, who is wrong is unknown: no retry
+    ws.delete_result(_neighbour_ids(ws, middle)[0])
+    assert not _off_by_lane(ws, result(middle, 3.75), min_offset_m=1.875)

@@ -37,6 +37,7 @@ from lidar2xodr.model import (
     PoseSeries,
     Segment,
     SegmentData,
+    SegmentResult,
     SegmentStatus,
     Trajectory,
     Transform,
@@ -868,16 +869,42 @@ def build(
 
 
 def _second_chance(workspace: Workspace) -> list[str]:
-    """Failed segments, and done ones whose lane assignment was a guess."""
+    """Failed segments, done ones whose lane assignment was a guess, and done ones off by
+    a lane from every neighbour (a confident but wrong assignment, see :func:`_off_by_lane`)."""
     retry = []
+    half_lane_m = workspace.config.profile.lanes.lane_width_m / 2
     for segment_id, record in workspace.manifest().items():
         if record.status is SegmentStatus.FAILED:
             retry.append(segment_id)
         elif record.status is SegmentStatus.DONE:
             result = workspace.read_result(segment_id)
-            if result is not None and int(result.quality.get("ambiguous", 0) or 0):
+            if result is None:
+                continue
+            if int(result.quality.get("ambiguous", 0) or 0) or _off_by_lane(
+                workspace, result, min_offset_m=half_lane_m
+            ):
                 retry.append(segment_id)
     return retry
+
+
+def _off_by_lane(workspace: Workspace, result: SegmentResult, *, min_offset_m: float) -> bool:
+    """True when the segment's reference line misses both neighbours' by ``min_offset_m``.
+
+    Consecutive segments meet at their shared OSM node, so their reference lines join to
+    centimetres; a gap of half a lane width or more at both ends means this segment's
+    stripes were matched to the wrong borders (the neighbours agree with each other).
+    """
+    ends = result.reference_m[[0, -1], :2]
+    gaps = []
+    for other in _neighbour_ids(workspace, result.segment_id):
+        neighbour = workspace.read_result(other)
+        if neighbour is None or neighbour.status is SegmentStatus.FAILED:
+            continue
+        line = neighbour.reference_m[:, :2]
+        gaps.append(
+            float(np.hypot(*(line[:, None, :] - ends[None, :, :]).transpose(2, 0, 1)).min())
+        )
+    return len(gaps) >= 2 and min(gaps) >= min_offset_m
 
 
 def _run_stats(workspace: Workspace, report: Any, times: Mapping[str, float]) -> RunStats:
