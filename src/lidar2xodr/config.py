@@ -101,8 +101,8 @@ class ExtractionConfig(_Frozen):
     # Additions of the extraction stage (issue 5); not numbers of the paper unless noted.
     diffuse_scale: float = 150.0  # Livox reflectivity 0-150 = 0-100 % diffuse reflectance
     ground_window_m: float = 10.0  # distance window of one RANSAC plane (see ground.py)
-    ground_subsample: int = 1500  # points drawn per window for the RANSAC hypotheses
-    ground_sample_points: int = 50_000  # even stride of the cloud the planes are fitted to
+    ground_subsample: int = 1000  # points drawn per window for the RANSAC hypotheses
+    ground_sample_points: int = 40_000  # even stride of the cloud the planes are fitted to
     ground_max_tilt_deg: float = 15.0
     line_ransac_iterations: int = 40
     line_inlier_m: float = 0.1

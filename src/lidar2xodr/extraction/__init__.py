@@ -233,7 +233,7 @@ def points_to_accumulate(
     (reflectivity at or above the lower of the two thresholds, ~5 % of a motorway cloud)
     and the points the ground planes are fitted to. RANSAC draws ``ground_subsample``
     points per window anyway, so the planes come from an even stride of the cloud
-    (``ground_sample_points``, default 50 k; every point when the cloud is smaller). The
+    (``ground_sample_points``, default 40 k; every point when the cloud is smaller). The
     ground test (inlier or below) is then applied to the candidates only: the result for
     them is the paper's, at a fraction of the cost (the Horizon's 1 M points per 5 s).
     """

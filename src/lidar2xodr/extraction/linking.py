@@ -55,7 +55,8 @@ def fit_line_ransac(
     All point-pair hypotheses are scored at once on an even stride of at most
     ``_SCORE_POINTS`` of the points (a Horizon dash has ~300: scoring them all cost more
     than DBSCAN, and 96 points rank 40 lines as well); the winner is refined by the
-    principal axis of its inliers among all points.
+    principal axis of its inliers in that sample (direction noise ~ 0.015 m / 6 m / sqrt 96
+    = 3e-4 rad for a dash).
     """
     n = points_m.shape[0]
     if n < 3:
@@ -66,12 +67,11 @@ def fit_line_ransac(
     length = np.linalg.norm(d, axis=1)
     d = d / np.maximum(length, 1e-12)[:, None]
     sample = points_m[:: _score_stride(n)]
-    score = (_line_distances2(sample, a, d) < inlier_m**2).sum(axis=0)
+    inside = _line_distances2(sample, a, d) < inlier_m**2
+    score = inside.sum(axis=0)
     score[length < 1e-6] = -1
     best = int(np.argmax(score))
-    inliers = points_m[
-        _line_distances2(points_m, a[best : best + 1], d[best : best + 1])[:, 0] < inlier_m**2
-    ]
+    inliers = sample[inside[:, best]]
     if inliers.shape[0] < 3:
         return orient(d[best])
     _, _, vt = np.linalg.svd(inliers - mean_rows(inliers), full_matrices=False)
@@ -139,14 +139,13 @@ def ransac_directions(
     score[length < 1e-6] = -1
     best = np.argmax(score, axis=1)
     rows = np.arange(len(big))
-    best_a, best_d = a[rows, best][:, None, :], d[rows, best][:, None, :]
-    keep = _grouped_line_distances2(groups, best_a, best_d)[:, 0] < inlier_m**2
-    counts = np.bincount(groups.owner[keep], minlength=len(big))
+    keep = inside[np.arange(inside.shape[0]), best.take(sample.owner)]
+    counts = np.bincount(sample.owner[keep], minlength=len(big))
     chosen = orient_rows(d[rows, best])
     refine = np.flatnonzero(counts >= 3)
     if refine.size:
-        pick = keep & (counts.take(groups.owner) >= 3)
-        sub = PointGroups._from_counts(groups.points_m[pick], counts[refine])
+        pick = keep & (counts.take(sample.owner) >= 3)
+        sub = PointGroups._from_counts(sample.points_m[pick], counts[refine])
         chosen[refine] = principal_directions(sub)
     out[big] = chosen
     return out
