@@ -310,3 +310,18 @@ def test_horizon_frame() -> None:
     _, counts = np.unique(frame.time_ns, return_counts=True)
     assert counts.max() <= 6
     assert np.median(counts) >= 3
+
+
+def test_vehicle_faces_plate_body_and_dark_underbody() -> None:
+    from lidar2xodr.simulation.lidar import _box_hits
+
+    # a 4.5 x 1.8 x 1.5 m car 10 m ahead (box from the road up), rays at three heights
+    heights = np.array([0.10, 0.375, 1.20])
+    origin = np.stack([np.zeros(3), np.zeros(3), heights], axis=1)
+    dirs = np.tile([1.0, 0.0, 0.0], (3, 1))
+    centre = np.tile([10.0, 0.0, 0.75], (3, 1))
+    size = np.array([4.5, 1.8, 1.5])
+    lam, refl, _ = _box_hits(centre, np.zeros(3), size, origin, dirs)
+    assert np.allclose(lam, 7.75)
+    # tyre / underbody dark (never a marking), number plate retro-reflective, body colour
+    assert refl.tolist() == [6.0, 220.0, -1.0]

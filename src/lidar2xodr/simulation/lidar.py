@@ -40,6 +40,8 @@ LIDAR_FRAME_ID = "livox_frame"
 ROOF_FRAME_ID = "roof_link"
 _ROOF_TO_SENSOR_Z_M = 0.12
 _FAR = np.inf
+_UNDERBODY_M = 0.25  # height of a car's bumper bottom / tyre shoulder
+_UNDERBODY_REFLECTIVITY = 6.0  # tyre rubber, underbody (Livox 0-150 = 0-100 % diffuse)
 _TERRAIN_MARGIN_M = 5.0
 _DIFF_STEP_M = 0.05
 _RAIL_TOLERANCE_M = 1e-4
@@ -534,6 +536,10 @@ def _box_hits(
     local = o_b + np.where(hit, t_near, 0.0)[:, None] * d_b
     cos_inc = np.abs(d_b[np.arange(origin.shape[0]), axis])
     refl = np.where(hit & (axis == 0), _face_reflectivity(local, half), -1.0)
+    # below the bumpers a vehicle shows tyres and a dark underbody, never its paint: a bright
+    # body down to the road would leave a marking-like smear along the lead vehicle's lane
+    low = local[:, 2] + half[2] < _UNDERBODY_M
+    refl = np.where(hit & low, _UNDERBODY_REFLECTIVITY, refl)
     return lam, refl, cos_inc
 
 
