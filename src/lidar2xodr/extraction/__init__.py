@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.spatial import cKDTree
 
 from lidar2xodr.config import ExtractionConfig, Profile
 from lidar2xodr.errors import SegmentError
@@ -60,6 +61,7 @@ from lidar2xodr.model import (
     SegmentResult,
     SegmentStatus,
     Stripe,
+    quat_to_matrix,
 )
 
 __all__ = ["ExtractionTrace", "extract_segment", "run_extraction"]
@@ -67,6 +69,7 @@ __all__ = ["ExtractionTrace", "extract_segment", "run_extraction"]
 log = logging.getLogger(__name__)
 
 _MAX_GROUND_SAMPLE = 10_000
+_MAX_OFF_ROAD_SHARE = 0.5  # a segment with more of its reference line off the road fails
 _WIDTH_TOLERANCE = 0.15  # measured lane widths further off the profile are not used
 
 
@@ -159,6 +162,9 @@ def run_extraction(
             params=params,
             neighbours=neighbours,
         )
+        reference, off_road = _on_the_driven_road(
+            sid, geometry.reference_m, _track(data)[0], lanes=geometry.lanes, profile=profile
+        )
     final_kinds = [
         resolve_by_rules(
             kind, border, lanes=geometry.lanes, edges_solid=profile.markings.edges_solid
@@ -179,6 +185,7 @@ def run_extraction(
         "threshold_used": threshold,
         "residual_m": geometry.residual_m,
         "ambiguous": int(bool(geometry.reason)),
+        "off_road_share": off_road,
         "used_neighbours": int(geometry.used_neighbours),
         "lanes": geometry.lanes,
         **timer.times,
@@ -196,7 +203,7 @@ def run_extraction(
     origin = data.segment.origin
     result = SegmentResult(
         segment_id=sid,
-        reference_m=origin.apply(geometry.reference_m),
+        reference_m=origin.apply(reference),
         borders_m={b: origin.apply(p) for b, p in geometry.borders_m.items()},
         lane_widths_m=geometry.lane_widths_m,
         stripes=stripes,
@@ -415,7 +422,8 @@ def _reference(
 ) -> _Geometry:
     lanes_rule = profile.lanes
     lane_w = lanes_rule.lane_width_m
-    guide = ref.build_guide(markings=markings, chains=chains, bin_m=params.guide_bin_m)
+    track = _track(data)
+    guide = ref.build_guide(markings=markings, chains=chains, bin_m=params.guide_bin_m, track=track)
     st = [guide.to_st(markings_centres(markings, c)) for c in chains]
     offsets = np.array([float(np.median(t)) for _, t in st])
     groups = ref.group_stripes(
@@ -481,6 +489,7 @@ def _reference(
             stripe_borders=stripe_borders,
             bin_m=params.guide_bin_m,
             fallback=guide,
+            track=track,
         )
     )
 
@@ -603,6 +612,43 @@ def _span(data: SegmentData, guide: ref.Guide) -> tuple[float, float]:
     pos = data.segment.origin.inverse().apply(poses.position_m[keep])
     s, _ = guide.to_st(pos)
     return float(s.min()), float(s.max())
+
+
+def _on_the_driven_road(
+    sid: str, reference_m: FloatArray, track_m: FloatArray, *, lanes: int, profile: Profile
+) -> tuple[FloatArray, float]:
+    """The reference line without the points that cannot be on the road the vehicle drove.
+
+    The reference line is the middle of the leftmost lane, so it lies at most
+    ``lanes - 1`` lane widths beside the vehicle's track (plus half a lane: the vehicle may
+    be on the shoulder or changing lanes). Points farther off come from a segment whose
+    poses or stripes went wrong (degraded GNSS: 27 m off at a segment end) and are left
+    out (the export bridges them). Returns the kept points and the share left out; raises
+    SegmentError when more than half of the line is off the road.
+    """
+    if track_m.shape[0] == 0 or reference_m.shape[0] == 0:
+        return reference_m, 0.0
+    limit_m = (max(lanes, 1) - 0.5) * profile.lanes.lane_width_m
+    distance, _ = cKDTree(track_m[:, :2]).query(reference_m[:, :2])
+    keep = distance <= limit_m
+    share = float(1.0 - keep.mean())
+    if share > _MAX_OFF_ROAD_SHARE:
+        raise SegmentError(
+            f"{sid}: reference line off the driven road: {share:.0%} of it farther than "
+            f"{limit_m:.1f} m from the vehicle's track"
+        )
+    if share > 0:
+        log.info("%s: %.0f %% of the reference line off the driven road left out", sid, share * 100)
+    return reference_m[keep], share
+
+
+def _track(data: SegmentData) -> tuple[FloatArray, FloatArray]:
+    """Vehicle positions (P, 3) and forward unit vectors (P, 3) in the segment frame."""
+    to_segment = data.segment.origin.inverse()
+    position = to_segment.apply(data.poses.position_m)
+    forward_map = quat_to_matrix(data.poses.rotation_xyzw)[:, :, 0]
+    forward = to_segment.apply(forward_map) - to_segment.apply(np.zeros((1, 3)))
+    return position, forward
 
 
 def _ground_extent(
