@@ -48,7 +48,7 @@ SENSORS = {"Mid-70": 100_000.0, "Horizon": 240_000.0}
 ROAD = Road(curvature_per_m=1 / 800, vertical_curvature_per_m=1 / 5000, grade=0.02)
 HILLY = Road(curvature_per_m=1 / 800, vertical_curvature_per_m=1 / 2000, grade=0.02)
 LENGTH_M = 150.0
-REPEAT = 5
+REPEAT = 9
 FAR_M = 20.0
 
 
