@@ -891,9 +891,12 @@ def _off_by_lane(workspace: Workspace, result: SegmentResult, *, min_offset_m: f
     """True when the segment's reference line misses both neighbours' by ``min_offset_m``.
 
     Consecutive segments meet at their shared OSM node, so their reference lines join to
-    centimetres; a gap of half a lane width or more at both ends means this segment's
-    stripes were matched to the wrong borders (the neighbours agree with each other).
+    centimetres; a gap of half a lane width or more to both neighbours means this
+    segment's stripes were most likely matched to the wrong borders (else both neighbours
+    would be wrong). With one neighbour only it is unknown which side is wrong: False.
     """
+    if result.reference_m.shape[0] == 0:
+        return False
     ends = result.reference_m[[0, -1], :2]
     gaps = []
     for other in _neighbour_ids(workspace, result.segment_id):

@@ -103,11 +103,11 @@ def build_guide(
 
     ``track``: the vehicle's positions (P, 3) and forward unit vectors (P, 3) (segment
     frame). Beyond the paper: the vehicle drives along the road, so its mean heading per
-    bin (from the INS attitude, smooth where GNSS positions jump) is a prior; directions
-    and links further than
-    ``max_deviation_rad`` from it (a link across lanes, a stray marking at the segment
-    start, where few true ones are) are left out of the bin's mean, and a bin left with
-    none takes the vehicle's heading. A lane change turns the vehicle by < 0.05 rad.
+    bin (from the INS attitude, smooth where GNSS positions jump) is a prior. Directions
+    and links further than ``max_deviation_rad`` from it (a link across lanes, a stray
+    marking at the segment start, where few true ones are) are left out of the bin's
+    mean, and a bin left with none takes the vehicle's heading. A lane change turns the
+    vehicle by < 0.05 rad.
     """
     centres = np.array([m.centre_m for m in markings])
     dirs = np.array([m.direction for m in markings])
