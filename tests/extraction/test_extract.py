@@ -191,11 +191,11 @@ def test_reference_points_off_the_driven_road_are_left_out(profile: Profile) -> 
     astray = line.copy()
     astray[160:, 1] += np.linspace(0.0, 25.0, 40)  # the last 20 m run off to 25 m
     kept, share = _on_the_driven_road("s", astray, track, lanes=3, profile=profile)
-    limit = 2.5 * profile.lanes.lane_width_m
+    limit = 3.5 * profile.lanes.lane_width_m
     assert 0.05 < share < 0.2
     assert np.all(np.abs(kept[:, 1] + 3.75) <= limit)
     astray[:130, 1] += 15.0
     with pytest.raises(
-        SegmentError, match=r"s: reference line off the driven road: 80% of it farther than 9.4 m"
+        SegmentError, match=r"s: reference line off the driven road: 78% of it farther than 13.1 m"
     ):
         _on_the_driven_road("s", astray, track, lanes=3, profile=profile)

@@ -620,15 +620,16 @@ def _on_the_driven_road(
     """The reference line without the points that cannot be on the road the vehicle drove.
 
     The reference line is the middle of the leftmost lane, so it lies at most
-    ``lanes - 1`` lane widths beside the vehicle's track (plus half a lane: the vehicle may
-    be on the shoulder or changing lanes). Points farther off come from a segment whose
+    ``lanes - 1`` lane widths beside the vehicle's track; the limit allows one and a half
+    lanes more (an exit or added lane OSM does not count, the shoulder, a lane change).
+    Points farther off come from a segment whose
     poses or stripes went wrong (degraded GNSS: 27 m off at a segment end) and are left
     out (the export bridges them). Returns the kept points and the share left out; raises
     SegmentError when more than half of the line is off the road.
     """
     if track_m.shape[0] == 0 or reference_m.shape[0] == 0:
         return reference_m, 0.0
-    limit_m = (max(lanes, 1) - 0.5) * profile.lanes.lane_width_m
+    limit_m = (max(lanes, 1) + 0.5) * profile.lanes.lane_width_m
     distance, _ = cKDTree(track_m[:, :2]).query(reference_m[:, :2])
     keep = distance <= limit_m
     share = float(1.0 - keep.mean())
