@@ -29,3 +29,12 @@ def test_transform_compose_and_inverse() -> None:
     assert np.allclose(chained, a.apply(b.apply(p)))
     assert np.allclose((a @ b).inverse().apply(chained), p)
     assert (a @ b).parent == "map" and (a @ b).child == "lidar"
+
+
+def test_successor_runs_start_at_heads_then_close_cycles() -> None:
+    from lidar2xodr.model import successor_runs
+
+    # 3 -> 0 -> 2 is a chain with head 3, 1 stands alone, 4 -> 5 -> 4 is a cycle
+    runs = successor_runs(6, {3: 0, 0: 2, 4: 5, 5: 4})
+    assert runs == [[1], [3, 0, 2], [4, 5]]
+    assert successor_runs(0, {}) == []

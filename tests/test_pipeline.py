@@ -266,7 +266,7 @@ def test_extract_task_runs_extraction_and_writes_the_result(
 def test_a_segment_a_lane_off_both_neighbours_gets_a_second_chance(
     built: Path, tmp_path: Path
 ) -> None:
-    from lidar2xodr.pipeline import _neighbour_ids, _off_by_lane
+    from lidar2xodr.pipeline import _neighbour_ids, _off_by_lane, _second_chance
 
     ws = copy_of(built, tmp_path)
     middle = next(s for s in ws.segment_ids() if len(_neighbour_ids(ws, s)) >= 2)
@@ -276,10 +276,17 @@ def test_a_segment_a_lane_off_both_neighbours_gets_a_second_chance(
         moved = line + np.array([0.0, shift_m, 0.0])
         return SegmentResult(segment_id, moved, {}, np.array([3.75]), (), {})
 
-    for other in _neighbour_ids(ws, middle):
-        ws.write_result(result(other, 0.0))
+    neighbours = [result(other, 0.0) for other in _neighbour_ids(ws, middle)]
     for shift_m, expected in ((0.0, False), (0.3, False), (3.75, True), (-3.75, True)):
-        assert _off_by_lane(ws, result(middle, shift_m), min_offset_m=1.875) is expected
+        assert _off_by_lane(result(middle, shift_m), neighbours, min_offset_m=1.875) is expected
     # with one neighbour only, who is wrong is unknown: no retry
-    ws.delete_result(_neighbour_ids(ws, middle)[0])
-    assert not _off_by_lane(ws, result(middle, 3.75), min_offset_m=1.875)
+    assert not _off_by_lane(result(middle, 3.75), neighbours[:1], min_offset_m=1.875)
+    # the build's second pass picks it up from the stored results
+    for r in [*neighbours, result(middle, 3.75)]:
+        ws.write_result(r)
+    records = ws.manifest()
+    done = [*(r.segment_id for r in neighbours), middle]
+    ws.update_manifest(replace(records[i], status=SegmentStatus.DONE) for i in done)
+    assert middle in _second_chance(ws)
+    ws.write_result(result(middle, 0.0))
+    assert middle not in _second_chance(ws)

@@ -243,6 +243,26 @@ class OsmNetwork:
     source: str = ""
 
 
+def successor_runs(count: int, successor: Mapping[int, int]) -> list[list[int]]:
+    """Parts 0..count-1 chained through ``successor`` (each part has at most one
+    predecessor): runs from every part without a predecessor in index order, then the
+    cycles. Used to join directed OSM ways (or segments along them) through shared nodes.
+    """
+    has_predecessor = set(successor.values())
+    runs: list[list[int]] = []
+    seen: set[int] = set()
+    for k in [*(j for j in range(count) if j not in has_predecessor), *range(count)]:
+        run: list[int] = []
+        j: int | None = k
+        while j is not None and j not in seen:
+            seen.add(j)
+            run.append(j)
+            j = successor.get(j)
+        if run:
+            runs.append(run)
+    return runs
+
+
 # --------------------------------------------------------------------------- segments
 class SegmentStatus(StrEnum):
     PENDING = "pending"

@@ -21,7 +21,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from multiprocessing import get_context
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, Protocol, TypeGuard
 
 import numpy as np
 from numpy.typing import NDArray
@@ -32,6 +32,7 @@ from lidar2xodr.geo import LocalFrame, trajectory_to_map
 from lidar2xodr.model import (
     IntArray,
     LidarFrame,
+    OsmEdge,
     OsmNetwork,
     Pass,
     PoseSeries,
@@ -675,8 +676,7 @@ def neighbour_task(workspace_path: str, segment_id: str) -> SegmentOutcome:
     neighbours = [
         result
         for other in _neighbour_ids(workspace, segment_id)
-        if (result := workspace.read_result(other)) is not None
-        and result.status is not SegmentStatus.FAILED
+        if _usable(result := workspace.read_result(other))
     ]
     data = workspace.read_segment_data(segment_id)
     result = extract_segment(
@@ -694,15 +694,27 @@ def neighbour_task(workspace_path: str, segment_id: str) -> SegmentOutcome:
 
 def _neighbour_ids(workspace: Workspace, segment_id: str) -> list[str]:
     """Segments sharing an OSM node with this one (the graph neighbours), else time order."""
-    segment = workspace.read_segment(segment_id)
-    nodes = {segment.edge.from_node, segment.edge.to_node}
     ids = workspace.segment_ids()
-    edges = {other: workspace.read_segment(other).edge for other in ids if other != segment_id}
-    linked = [other for other, edge in edges.items() if {edge.from_node, edge.to_node} & nodes]
+    return _neighbours_of(segment_id, ids, {i: workspace.read_segment(i).edge for i in ids})
+
+
+def _neighbours_of(segment_id: str, ids: Sequence[str], edges: Mapping[str, OsmEdge]) -> list[str]:
+    """:func:`_neighbour_ids` from the segment ids in time order and their edges."""
+    nodes = {edges[segment_id].from_node, edges[segment_id].to_node}
+    linked = [
+        other
+        for other in ids
+        if other != segment_id and {edges[other].from_node, edges[other].to_node} & nodes
+    ]
     if linked:
         return linked
-    k = ids.index(segment_id)
+    k = list(ids).index(segment_id)
     return [ids[i] for i in (k - 1, k + 1) if 0 <= i < len(ids)]
+
+
+def _usable(result: SegmentResult | None) -> TypeGuard[SegmentResult]:
+    """A stored result that did not fail (a neighbour's borders can vote)."""
+    return result is not None and result.status is not SegmentStatus.FAILED
 
 
 # =========================================================================== build, export
@@ -870,24 +882,32 @@ def build(
 
 def _second_chance(workspace: Workspace) -> list[str]:
     """Failed segments, done ones whose lane assignment was a guess, and done ones off by
-    a lane from every neighbour (a confident but wrong assignment, see :func:`_off_by_lane`)."""
-    retry = []
+    a lane from every neighbour (a confident but wrong assignment, see :func:`_off_by_lane`).
+
+    Every segment and result is read once (a drive has thousands of segments)."""
+    ids = workspace.segment_ids()
+    edges = {i: workspace.read_segment(i).edge for i in ids}
+    results = {i: workspace.read_result(i) for i in ids}
     half_lane_m = workspace.config.profile.lanes.lane_width_m / 2
+    retry = []
     for segment_id, record in workspace.manifest().items():
+        result = results.get(segment_id)
         if record.status is SegmentStatus.FAILED:
             retry.append(segment_id)
-        elif record.status is SegmentStatus.DONE:
-            result = workspace.read_result(segment_id)
-            if result is None:
-                continue
+        elif record.status is SegmentStatus.DONE and result is not None:
+            neighbours = [
+                r for o in _neighbours_of(segment_id, ids, edges) if _usable(r := results[o])
+            ]
             if int(result.quality.get("ambiguous", 0) or 0) or _off_by_lane(
-                workspace, result, min_offset_m=half_lane_m
+                result, neighbours, min_offset_m=half_lane_m
             ):
                 retry.append(segment_id)
     return retry
 
 
-def _off_by_lane(workspace: Workspace, result: SegmentResult, *, min_offset_m: float) -> bool:
+def _off_by_lane(
+    result: SegmentResult, neighbours: Sequence[SegmentResult], *, min_offset_m: float
+) -> bool:
     """True when the segment's reference line misses both neighbours' by ``min_offset_m``.
 
     Consecutive segments meet at their shared OSM node, so their reference lines join to
@@ -898,15 +918,10 @@ def _off_by_lane(workspace: Workspace, result: SegmentResult, *, min_offset_m: f
     if result.reference_m.shape[0] == 0:
         return False
     ends = result.reference_m[[0, -1], :2]
-    gaps = []
-    for other in _neighbour_ids(workspace, result.segment_id):
-        neighbour = workspace.read_result(other)
-        if neighbour is None or neighbour.status is SegmentStatus.FAILED:
-            continue
-        line = neighbour.reference_m[:, :2]
-        gaps.append(
-            float(np.hypot(*(line[:, None, :] - ends[None, :, :]).transpose(2, 0, 1)).min())
-        )
+    gaps = [
+        float(np.hypot(*(n.reference_m[:, None, :2] - ends[None]).transpose(2, 0, 1)).min())
+        for n in neighbours
+    ]
     return len(gaps) >= 2 and min(gaps) >= min_offset_m
 
 

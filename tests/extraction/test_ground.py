@@ -72,21 +72,6 @@ def test_window_index_equals_searchsorted_also_on_the_edges() -> None:
     np.testing.assert_array_equal(window_index(along, edges), expected)
 
 
-def test_ground_mask_with_the_known_window_index_is_the_same() -> None:
-    from lidar2xodr.extraction.ground import fit_ground_windows
-
-    rng = np.random.default_rng(6)
-    road, rail = _crest(rng)
-    pts = np.concatenate([road, rail])
-    axis = np.array([1.0, 0.0, 0.0])
-    planes, window = fit_ground_windows(xyz_m=pts, axis=axis, window_m=10.0, seed=0, **_kwargs())  # type: ignore[arg-type]
-    np.testing.assert_array_equal(window, planes.window_of(pts))
-    np.testing.assert_array_equal(
-        ground_mask(xyz_m=pts, planes=planes, inlier_m=0.08, window=window),
-        ground_mask(xyz_m=pts, planes=planes, inlier_m=0.08),
-    )
-
-
 def test_window_index_equals_clipped_searchsorted_at_the_edges() -> None:
     """The integer division is checked exactly next to every edge, also one ulp off it."""
     from lidar2xodr.extraction.ground import window_index

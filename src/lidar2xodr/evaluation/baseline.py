@@ -68,6 +68,7 @@ from lidar2xodr.model import (
     Segment,
     SegmentResult,
     Transform,
+    successor_runs,
 )
 from lidar2xodr.segmentation.segments import segment_id
 
@@ -234,19 +235,10 @@ def _runs(edges: Sequence[OsmEdge]) -> list[_Run]:
         if len(cands) == 1 and cands[0] not in taken:
             successor[k] = cands[0]
             taken.add(cands[0])
-    runs: list[_Run] = []
-    seen: set[int] = set()
-    for k in [j for j in range(len(parts)) if j not in taken] + list(range(len(parts))):
-        if k in seen:
-            continue
-        chain: list[OsmEdge] = []
-        j: int | None = k
-        while j is not None and j not in seen:
-            seen.add(j)
-            chain.extend(parts[j])
-            j = successor.get(j)
-        runs.append(_Run(tuple(chain)))
-    return runs
+    return [
+        _Run(tuple(edge for j in run for edge in parts[j]))
+        for run in successor_runs(len(parts), successor)
+    ]
 
 
 def _way_parts(edges: Sequence[OsmEdge]) -> list[list[OsmEdge]]:

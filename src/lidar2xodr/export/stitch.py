@@ -37,6 +37,7 @@ from lidar2xodr.model import (
     Segment,
     SegmentResult,
     SegmentStatus,
+    successor_runs,
 )
 
 log = logging.getLogger(__name__)
@@ -168,28 +169,7 @@ def _runs(segments: Sequence[Segment]) -> list[list[Segment]]:
         if len(cands) == 1 and cands[0] not in has_pred:
             nxt[k] = cands[0]
             has_pred.add(cands[0])
-    runs: list[list[Segment]] = []
-    seen: set[int] = set()
-    for k in range(len(parts)):
-        if k in has_pred or k in seen:
-            continue
-        run: list[Segment] = []
-        j: int | None = k
-        while j is not None and j not in seen:
-            seen.add(j)
-            run.extend(parts[j])
-            j = nxt.get(j)
-        runs.append(run)
-    for k in range(len(parts)):  # cycles without a start
-        if k not in seen:
-            run = []
-            j = k
-            while j is not None and j not in seen:
-                seen.add(j)
-                run.extend(parts[j])
-                j = nxt.get(j)
-            runs.append(run)
-    return runs
+    return [[seg for j in run for seg in parts[j]] for run in successor_runs(len(parts), nxt)]
 
 
 # --------------------------------------------------------------------------- stitching

@@ -37,7 +37,7 @@ from lidar2xodr.extraction import accumulate as accumulate_step
 from lidar2xodr.extraction import reference_line as ref
 from lidar2xodr.extraction.classify import classify_stripe, resolve_by_rules
 from lidar2xodr.extraction.clustering import cluster_markings
-from lidar2xodr.extraction.ground import GroundPlanes, fit_ground_windows, ground_mask
+from lidar2xodr.extraction.ground import GroundPlanes, fit_ground, ground_mask
 from lidar2xodr.extraction.linking import (
     chains_from_successors,
     consensus_directions,
@@ -149,6 +149,7 @@ def run_extraction(
     with timer.step("classify"):
         kinds = [_classify(c, markings, profile, params) for c in chains]
     with timer.step("reference_line"):
+        track = _track(data)
         dark = intensity < reflectivity_value(threshold, diffuse_scale=params.diffuse_scale)
         asphalt = np.flatnonzero(dark & ground & sampled)
         geometry = _reference(
@@ -161,9 +162,10 @@ def run_extraction(
             profile=profile,
             params=params,
             neighbours=neighbours,
+            track=track,
         )
         reference, off_road = _on_the_driven_road(
-            sid, geometry.reference_m, _track(data)[0], lanes=geometry.lanes, profile=profile
+            sid, geometry.reference_m, track[0], lanes=geometry.lanes, profile=profile
         )
     final_kinds = [
         resolve_by_rules(
@@ -264,7 +266,7 @@ def _ground(
     norm = float(np.linalg.norm(chord))
     axis = chord / norm if norm > 1.0 else np.array([1.0, 0.0, 0.0])
     try:
-        planes, _ = fit_ground_windows(
+        planes = fit_ground(
             xyz_m=xyz[sampled],
             axis=axis,
             window_m=params.ground_window_m,
@@ -419,10 +421,10 @@ def _reference(
     profile: Profile,
     params: ExtractionConfig,
     neighbours: Sequence[SegmentResult],
+    track: tuple[FloatArray, FloatArray],
 ) -> _Geometry:
     lanes_rule = profile.lanes
     lane_w = lanes_rule.lane_width_m
-    track = _track(data)
     guide = ref.build_guide(markings=markings, chains=chains, bin_m=params.guide_bin_m, track=track)
     st = [guide.to_st(markings_centres(markings, c)) for c in chains]
     offsets = np.array([float(np.median(t)) for _, t in st])
@@ -661,8 +663,7 @@ def _ground_extent(
     """
     if asphalt_m.shape[0] < 100:
         return None
-    sample = asphalt_m[:: max(1, asphalt_m.shape[0] // _MAX_GROUND_SAMPLE)]
-    s, t = guide.to_st(sample)
+    s, t = guide.to_st(asphalt_m)
     index = np.floor((s - s.min()) / bin_m).astype(np.int64)
     # the bins' members by one sort instead of one mask per bin (percentiles ignore order)
     order = np.argsort(index, kind="stable")

@@ -63,14 +63,9 @@ class GroundPlanes:
         out: FloatArray = self.normals[self.window_of(xyz_m)]
         return out
 
-    def height_above(
-        self, xyz_m: FloatArray, *, window: NDArray[np.int64] | None = None
-    ) -> FloatArray:
-        """Signed distance (N,) of each point above its window's plane.
-
-        ``window``: the points' window index when already known (else computed).
-        """
-        w = self.window_of(xyz_m) if window is None else window
+    def height_above(self, xyz_m: FloatArray) -> FloatArray:
+        """Signed distance (N,) of each point above its window's plane."""
+        w = self.window_of(xyz_m)
         out: FloatArray = self.offsets_m.take(w)
         np.negative(out, out=out)
         for j in range(3):
@@ -195,30 +190,6 @@ def fit_ground(
 
     Raises ValueError when no window holds a level plane (the caller names the segment).
     """
-    return fit_ground_windows(
-        xyz_m=xyz_m,
-        axis=axis,
-        window_m=window_m,
-        iterations=iterations,
-        inlier_m=inlier_m,
-        subsample=subsample,
-        max_tilt_deg=max_tilt_deg,
-        seed=seed,
-    )[0]
-
-
-def fit_ground_windows(
-    *,
-    xyz_m: FloatArray,
-    axis: FloatArray,
-    window_m: float,
-    iterations: int,
-    inlier_m: float,
-    subsample: int,
-    max_tilt_deg: float,
-    seed: int,
-) -> tuple[GroundPlanes, NDArray[np.int64]]:
-    """:func:`fit_ground` plus the window index (N,) of every point (for :func:`ground_mask`)."""
     rng = np.random.default_rng(seed)
     along = _along(xyz_m, axis)
     lo, hi = float(along.min()), float(along.max())
@@ -257,7 +228,7 @@ def fit_ground_windows(
     if good.size == 0:
         raise ValueError("no level ground plane in any window")
     nearest = good[np.abs(np.arange(count)[:, None] - good[None, :]).argmin(axis=1)]
-    return GroundPlanes(axis, edges, normals[nearest], offsets[nearest]), index
+    return GroundPlanes(axis, edges, normals[nearest], offsets[nearest])
 
 
 def _along(xyz_m: FloatArray, axis: FloatArray) -> FloatArray:
@@ -289,16 +260,7 @@ def _drop_kinks(normals: FloatArray, offsets: FloatArray) -> None:
     offsets[bad] = np.nan
 
 
-def ground_mask(
-    *,
-    xyz_m: FloatArray,
-    planes: GroundPlanes,
-    inlier_m: float,
-    window: NDArray[np.int64] | None = None,
-) -> BoolArray:
-    """Plane inliers and points below the plane (sloped roadsides, paper III-C).
-
-    ``window``: the points' window index when known (from :func:`fit_ground_windows`).
-    """
-    mask: BoolArray = planes.height_above(xyz_m, window=window) <= inlier_m
+def ground_mask(*, xyz_m: FloatArray, planes: GroundPlanes, inlier_m: float) -> BoolArray:
+    """Plane inliers and points below the plane (sloped roadsides, paper III-C)."""
+    mask: BoolArray = planes.height_above(xyz_m) <= inlier_m
     return mask
