@@ -1,15 +1,7 @@
 import numpy as np
 
-from lidar2xodr.io.opendrive import (
-    Cubic,
-    Header,
-    Lane,
-    LaneSection,
-    Line,
-    OpenDrive,
-    Road,
-)
 from lidar2xodr.localize import LaneLocator
+from lidar2xodr.model.opendrive import Cubic, Header, Lane, LaneSection, Line, OpenDrive, Road
 
 
 def _doc() -> OpenDrive:

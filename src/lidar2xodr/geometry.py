@@ -21,7 +21,8 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-from lidar2xodr.io.opendrive import (
+from lidar2xodr.model import FloatArray, IntArray
+from lidar2xodr.model.opendrive import (
     Arc,
     Cubic,
     Line,
@@ -31,7 +32,6 @@ from lidar2xodr.io.opendrive import (
     Road,
     Spiral,
 )
-from lidar2xodr.model import FloatArray, IntArray
 
 Coeffs4 = tuple[float, float, float, float]
 

@@ -13,8 +13,8 @@ from numpy.typing import ArrayLike
 from scipy.spatial import cKDTree
 
 from lidar2xodr.geometry import lane_borders_t, sample_plan_view
-from lidar2xodr.io.opendrive import OpenDrive, Road
 from lidar2xodr.model import FloatArray, IntArray
+from lidar2xodr.model.opendrive import OpenDrive, Road
 
 _END_TOLERANCE_M = 0.05
 

@@ -14,7 +14,8 @@ from lidar2xodr.evaluation.asam_qc import (
     qc_executable,
     run_asam_qc,
 )
-from lidar2xodr.io.opendrive import ParamPoly3, write_opendrive
+from lidar2xodr.io.opendrive import write_opendrive
+from lidar2xodr.model.opendrive import ParamPoly3
 from tests.io.test_opendrive import two_road_doc
 
 

@@ -19,9 +19,10 @@ from lidar2xodr.evaluation.baseline import (
 from lidar2xodr.evaluation.metrics import evaluate_maps
 from lidar2xodr.geo import LocalFrame
 from lidar2xodr.geometry import sample_plan_view
-from lidar2xodr.io.opendrive import OpenDrive, read_opendrive, write_opendrive
+from lidar2xodr.io.opendrive import read_opendrive, write_opendrive
 from lidar2xodr.io.osm import read_osm, write_osm
 from lidar2xodr.model import FloatArray, OsmNetwork, OsmWay
+from lidar2xodr.model.opendrive import OpenDrive
 
 FRAME = LocalFrame(48.7, 9.1)
 DE = load_profile("de_motorway")

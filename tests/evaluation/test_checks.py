@@ -10,7 +10,7 @@ import pytest
 
 from lidar2xodr.evaluation.checks import check_continuity, check_links
 from lidar2xodr.geometry import sample_plan_view
-from lidar2xodr.io.opendrive import (
+from lidar2xodr.model.opendrive import (
     Connection,
     Cubic,
     Junction,

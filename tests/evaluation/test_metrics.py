@@ -18,7 +18,8 @@ from lidar2xodr.evaluation.metrics import (
     pool_evaluations,
 )
 from lidar2xodr.geo import LocalFrame
-from lidar2xodr.io.opendrive import (
+from lidar2xodr.io.opendrive import read_opendrive, write_opendrive
+from lidar2xodr.model.opendrive import (
     Arc,
     Cubic,
     Header,
@@ -28,8 +29,6 @@ from lidar2xodr.io.opendrive import (
     OpenDrive,
     Road,
     RoadMark,
-    read_opendrive,
-    write_opendrive,
 )
 
 FRAME = LocalFrame(48.7, 9.1)

@@ -10,7 +10,6 @@ import numpy as np
 
 from lidar2xodr.geo import LocalFrame
 from lidar2xodr.geometry import sample_geometry, sample_plan_view
-from lidar2xodr.io.opendrive import Arc, Line, PlanGeometry, Spiral
 from lidar2xodr.model import (
     FloatArray,
     OsmEdge,
@@ -22,6 +21,7 @@ from lidar2xodr.model import (
     Stripe,
     Transform,
 )
+from lidar2xodr.model.opendrive import Arc, Line, PlanGeometry, Spiral
 
 FRAME = LocalFrame(48.1, 11.5)
 LANE_W = 3.75

@@ -15,7 +15,8 @@ from lidar2xodr.evaluation.checks import check_continuity, check_links
 from lidar2xodr.export import ExportReport, export_map
 from lidar2xodr.export.fit import fit_plan_view
 from lidar2xodr.geometry import eval_cubics, road_xyz, sample_plan_view
-from lidar2xodr.io.opendrive import OpenDrive, ParamPoly3, opendrive_to_bytes, write_opendrive
+from lidar2xodr.io.opendrive import opendrive_to_bytes, write_opendrive
+from lidar2xodr.model.opendrive import OpenDrive, ParamPoly3
 
 from .scenario import FRAME, LANE_W, PHI, Scenario, build, truth_xyz, truth_z
 

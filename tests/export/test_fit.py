@@ -13,8 +13,8 @@ from hypothesis import strategies as st
 from lidar2xodr.export import fit
 from lidar2xodr.export.fit import PlanFit, fit_plan_view, fit_profile
 from lidar2xodr.geometry import paramPoly3_arc_length, sample_geometry, sample_plan_view
-from lidar2xodr.io.opendrive import Arc, Line, ParamPoly3, PlanGeometry, Spiral
 from lidar2xodr.model import FloatArray
+from lidar2xodr.model.opendrive import Arc, Line, ParamPoly3, PlanGeometry, Spiral
 
 from .scenario import long_plan_view
 

@@ -13,17 +13,8 @@ from lxml import etree
 from lidar2xodr.errors import OpenDriveError
 from lidar2xodr.evaluation.asam_qc import run_asam_qc
 from lidar2xodr.export.header import make_header
-from lidar2xodr.io.opendrive import (
-    Header,
-    Lane,
-    LaneSection,
-    Line,
-    OpenDrive,
-    Road,
-    opendrive_to_bytes,
-    read_opendrive,
-    write_opendrive,
-)
+from lidar2xodr.io.opendrive import opendrive_to_bytes, read_opendrive, write_opendrive
+from lidar2xodr.model.opendrive import Header, Lane, LaneSection, Line, OpenDrive, Road
 
 from .scenario import FRAME
 

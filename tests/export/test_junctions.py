@@ -15,7 +15,8 @@ from lidar2xodr.evaluation.asam_qc import run_asam_qc
 from lidar2xodr.evaluation.checks import check_continuity, check_links
 from lidar2xodr.export import export_map
 from lidar2xodr.geometry import lane_borders_t, road_xyz, sample_plan_view
-from lidar2xodr.io.opendrive import OpenDrive, Road, write_opendrive
+from lidar2xodr.io.opendrive import write_opendrive
+from lidar2xodr.model.opendrive import OpenDrive, Road
 
 from .scenario import FRAME, LANE_W, Scenario, build
 

@@ -12,7 +12,8 @@ from lxml import etree
 
 from lidar2xodr.errors import OpenDriveError
 from lidar2xodr.geometry import lane_borders_t, paramPoly3_arc_length, sample_plan_view
-from lidar2xodr.io.opendrive import (
+from lidar2xodr.io.opendrive import opendrive_to_bytes, read_opendrive, write_opendrive
+from lidar2xodr.model.opendrive import (
     Arc,
     Connection,
     Cubic,
@@ -29,9 +30,6 @@ from lidar2xodr.io.opendrive import (
     RoadLink,
     RoadMark,
     Spiral,
-    opendrive_to_bytes,
-    read_opendrive,
-    write_opendrive,
 )
 
 GEO = (

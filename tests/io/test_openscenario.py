@@ -5,7 +5,8 @@ import pytest
 from lxml import etree
 
 from lidar2xodr.evaluation.asam_qc import QcError, run_asam_qc
-from lidar2xodr.io.openscenario import EntityTrack, Scenario, scenario_to_bytes, write_scenario
+from lidar2xodr.io.openscenario import scenario_to_bytes, write_scenario
+from lidar2xodr.model.openscenario import EntityTrack, Scenario
 
 
 def _scenario() -> Scenario:

@@ -27,8 +27,9 @@ import shapely
 
 from lidar2xodr.evaluation.checks import check_continuity
 from lidar2xodr.geometry import sample_plan_view
-from lidar2xodr.io.opendrive import OpenDrive, read_opendrive
+from lidar2xodr.io.opendrive import read_opendrive
 from lidar2xodr.model import FloatArray, SegmentStatus
+from lidar2xodr.model.opendrive import OpenDrive
 from lidar2xodr.review.segments_geojson import export_geojson, import_geojson
 from tests.review import fixture as fx
 

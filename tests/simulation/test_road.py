@@ -11,7 +11,7 @@ import pytest
 
 from lidar2xodr.errors import InputError
 from lidar2xodr.geometry import eval_cubics, lane_borders_t, road_xyz, sample_plan_view
-from lidar2xodr.io.opendrive import Arc, Spiral
+from lidar2xodr.model.opendrive import Arc, Spiral
 from lidar2xodr.simulation.road import RoadSpec, SimRoad, build_road, main_road_ranges
 
 from .roads import ramps_spec

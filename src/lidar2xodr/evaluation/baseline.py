@@ -59,7 +59,6 @@ from lidar2xodr.config import ExportConfig, Profile
 from lidar2xodr.errors import InputError, OsmError
 from lidar2xodr.geo import LocalFrame
 from lidar2xodr.io.countries import LEFT_HAND_TRAFFIC
-from lidar2xodr.io.opendrive import OpenDrive
 from lidar2xodr.model import (
     FloatArray,
     OsmEdge,
@@ -70,6 +69,7 @@ from lidar2xodr.model import (
     Transform,
     successor_runs,
 )
+from lidar2xodr.model.opendrive import OpenDrive
 from lidar2xodr.segmentation.segments import segment_id
 
 __all__ = [

@@ -32,7 +32,7 @@ from lidar2xodr.geometry import (
     sample_geometry,
     sample_plan_view,
 )
-from lidar2xodr.io.opendrive import (
+from lidar2xodr.model.opendrive import (
     ContactPoint,
     Junction,
     Lane,

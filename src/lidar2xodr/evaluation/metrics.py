@@ -38,8 +38,8 @@ from lidar2xodr.errors import InputError, OpenDriveError
 from lidar2xodr.evaluation.checks import GAP, KINK, LENGTH, continuity_problems
 from lidar2xodr.geo import LocalFrame
 from lidar2xodr.geometry import lane_borders_t, lane_section_at, road_xyz
-from lidar2xodr.io.opendrive import Header, OpenDrive, Road
 from lidar2xodr.model import FloatArray, IntArray
+from lidar2xodr.model.opendrive import Header, OpenDrive, Road
 
 log = logging.getLogger(__name__)
 

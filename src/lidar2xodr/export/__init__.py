@@ -46,8 +46,8 @@ from lidar2xodr.export.roads import ChainLayout, chain_layout, lane_sections_for
 from lidar2xodr.export.stitch import Chain, stitch_segments
 from lidar2xodr.geo import LocalFrame
 from lidar2xodr.geometry import eval_cubics
-from lidar2xodr.io.opendrive import Cubic, Junction, OpenDrive, Road, RoadLink
 from lidar2xodr.model import FloatArray, OsmNetwork, Segment, SegmentResult
+from lidar2xodr.model.opendrive import Cubic, Junction, OpenDrive, Road, RoadLink
 
 __all__ = ["ExportReport", "export_map"]
 

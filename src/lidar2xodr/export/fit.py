@@ -44,8 +44,8 @@ from sklearn.isotonic import isotonic_regression
 
 from lidar2xodr.errors import SegmentError
 from lidar2xodr.geometry import paramPoly3_arc_length, sample_geometry
-from lidar2xodr.io.opendrive import Cubic, ParamPoly3, PlanGeometry
 from lidar2xodr.model import FloatArray, IntArray
+from lidar2xodr.model.opendrive import Cubic, ParamPoly3, PlanGeometry
 
 log = logging.getLogger(__name__)
 

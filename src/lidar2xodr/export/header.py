@@ -21,7 +21,7 @@ import numpy as np
 
 from lidar2xodr.export.fit import sample_sorted
 from lidar2xodr.geo import LocalFrame
-from lidar2xodr.io.opendrive import Header, Road
+from lidar2xodr.model.opendrive import Header, Road
 
 _BOUNDS_STEP_M = 1.0
 

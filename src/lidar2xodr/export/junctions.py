@@ -40,7 +40,8 @@ import numpy as np
 
 from lidar2xodr.export.stitch import Chain
 from lidar2xodr.geometry import lane_borders_t, road_xyz, sample_geometry, sample_plan_view
-from lidar2xodr.io.opendrive import (
+from lidar2xodr.model import FloatArray, OsmNetwork
+from lidar2xodr.model.opendrive import (
     Arc,
     Connection,
     Cubic,
@@ -52,7 +53,6 @@ from lidar2xodr.io.opendrive import (
     RoadMark,
     Spiral,
 )
-from lidar2xodr.model import FloatArray, OsmNetwork
 
 RampKind = Literal["exit", "entry"]
 

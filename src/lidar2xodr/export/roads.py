@@ -25,8 +25,8 @@ import numpy as np
 from lidar2xodr.config import Profile
 from lidar2xodr.export.fit import PlanFit, clip_cubics, compact_cubics, fit_profile, project_to_plan
 from lidar2xodr.export.stitch import Chain, Piece
-from lidar2xodr.io.opendrive import Cubic, Lane, LaneSection, RoadMark
 from lidar2xodr.model import FloatArray
+from lidar2xodr.model.opendrive import Cubic, Lane, LaneSection, RoadMark
 
 _SAMPLE_STEP_M = 2.0
 

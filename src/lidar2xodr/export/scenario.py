@@ -14,8 +14,8 @@ from collections.abc import Iterable, Sequence
 import numpy as np
 
 from lidar2xodr.geo import LocalFrame, interpolate_poses, trajectory_to_map, yaw_of
-from lidar2xodr.io.openscenario import EntityTrack, Scenario
 from lidar2xodr.model import DetectedObject, PoseSeries, Trajectory, quat_to_matrix
+from lidar2xodr.model.openscenario import EntityTrack, Scenario
 
 _NS_PER_S = 1e9
 

@@ -1,4 +1,5 @@
-"""ASAM OpenDRIVE document: typed elements, writer and reader.
+"""ASAM OpenDRIVE files: writer and reader of the document model
+(:mod:`lidar2xodr.model.opendrive`).
 
 Only the format lives here (no fitting, no sampling: see :mod:`lidar2xodr.geometry`).
 Coordinates are in the map frame of the file's ``geoReference``; s in metres along the road.
@@ -12,193 +13,33 @@ import math
 import os
 import tempfile
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 from lxml import etree
 
 from lidar2xodr.errors import OpenDriveError
+from lidar2xodr.model.opendrive import (
+    Arc,
+    Connection,
+    Cubic,
+    Header,
+    Junction,
+    Lane,
+    LaneLink,
+    LaneSection,
+    Line,
+    OpenDrive,
+    ParamPoly3,
+    PlanGeometry,
+    Poly3,
+    Road,
+    RoadLink,
+    RoadMark,
+    Spiral,
+)
 
 log = logging.getLogger(__name__)
-
-ContactPoint = Literal["start", "end"]
-
-
-# --------------------------------------------------------------------------- plan view
-@dataclass(frozen=True, slots=True)
-class Geometry:
-    """Common part of every ``<geometry>``: start s, position, heading and length."""
-
-    s_m: float
-    x_m: float
-    y_m: float
-    hdg_rad: float
-    length_m: float
-
-
-@dataclass(frozen=True, slots=True)
-class Line(Geometry):
-    pass
-
-
-@dataclass(frozen=True, slots=True)
-class Arc(Geometry):
-    curvature_per_m: float
-
-
-@dataclass(frozen=True, slots=True)
-class Spiral(Geometry):
-    curv_start_per_m: float
-    curv_end_per_m: float
-
-
-@dataclass(frozen=True, slots=True)
-class Poly3(Geometry):
-    """Local v = a + b u + c u^2 + d u^3 (deprecated in 1.6+, read only)."""
-
-    a: float
-    b: float
-    c: float
-    d: float
-
-
-@dataclass(frozen=True, slots=True)
-class ParamPoly3(Geometry):
-    """u(p), v(p) cubic in p; ``p_range`` "arcLength" (p in [0, length]) or "normalized"."""
-
-    u: tuple[float, float, float, float]
-    v: tuple[float, float, float, float]
-    p_range: Literal["arcLength", "normalized"] = "arcLength"
-
-
-PlanGeometry = Line | Arc | Spiral | Poly3 | ParamPoly3
-
-
-@dataclass(frozen=True, slots=True)
-class Cubic:
-    """``a + b ds + c ds^2 + d ds^3`` from ``s_m`` on (elevation, superelevation, laneOffset,
-    and lane width, where ``s_m`` is the sOffset from the lane section start)."""
-
-    s_m: float
-    a: float
-    b: float = 0.0
-    c: float = 0.0
-    d: float = 0.0
-
-
-# --------------------------------------------------------------------------- lanes
-@dataclass(frozen=True, slots=True)
-class RoadMark:
-    """``type``: "solid", "broken", "none", ...; ``width_m`` paint width; s relative to the
-    lane section start."""
-
-    s_offset_m: float
-    type: str
-    width_m: float
-    color: str = "standard"
-    lane_change: str | None = None
-
-
-@dataclass(frozen=True, slots=True)
-class Lane:
-    """``type``: "driving", "shoulder", "border", "entry", "exit", "onRamp", "offRamp", ...
-    ``widths`` empty for the centre lane. ``predecessor``/``successor``: linked lane ids."""
-
-    id: int
-    type: str
-    widths: tuple[Cubic, ...] = ()
-    road_marks: tuple[RoadMark, ...] = ()
-    predecessor: int | None = None
-    successor: int | None = None
-
-
-@dataclass(frozen=True, slots=True)
-class LaneSection:
-    s_m: float
-    center: Lane
-    right: tuple[Lane, ...] = ()
-    left: tuple[Lane, ...] = ()
-
-
-# --------------------------------------------------------------------------- roads
-@dataclass(frozen=True, slots=True)
-class RoadLink:
-    element_type: Literal["road", "junction"]
-    element_id: str
-    contact_point: ContactPoint | None = None
-
-
-@dataclass(frozen=True, slots=True)
-class Road:
-    id: str
-    length_m: float
-    plan_view: tuple[PlanGeometry, ...]
-    lane_sections: tuple[LaneSection, ...]
-    name: str = ""
-    junction: str = "-1"
-    elevation: tuple[Cubic, ...] = ()
-    superelevation: tuple[Cubic, ...] = ()
-    lane_offset: tuple[Cubic, ...] = ()
-    predecessor: RoadLink | None = None
-    successor: RoadLink | None = None
-    road_type: str = "motorway"
-    speed_kmh: float | None = None
-    rule: Literal["RHT", "LHT"] = "RHT"
-
-
-@dataclass(frozen=True, slots=True)
-class LaneLink:
-    from_lane: int
-    to_lane: int
-
-
-@dataclass(frozen=True, slots=True)
-class Connection:
-    id: str
-    incoming_road: str
-    connecting_road: str
-    contact_point: ContactPoint
-    lane_links: tuple[LaneLink, ...]
-    linked_road: str | None = None
-
-
-@dataclass(frozen=True, slots=True)
-class Junction:
-    id: str
-    connections: tuple[Connection, ...]
-    name: str = ""
-    type: Literal["default", "direct"] = "default"
-
-
-@dataclass(frozen=True, slots=True)
-class Header:
-    """``geo_reference``: PROJ string (written as CDATA); ``offset_*``: header ``<offset>``
-    (map = projected - offset, per the standard); bounds in map metres."""
-
-    rev_major: int = 1
-    rev_minor: int = 7
-    name: str = ""
-    version: str = "1.0"
-    date: str = "2024-01-01T00:00:00"
-    north: float = 0.0
-    south: float = 0.0
-    east: float = 0.0
-    west: float = 0.0
-    vendor: str = "lidar2xodr"
-    geo_reference: str = ""
-    offset_x_m: float = 0.0
-    offset_y_m: float = 0.0
-    offset_z_m: float = 0.0
-    offset_hdg_rad: float = 0.0
-    user_data: dict[str, str] = field(default_factory=dict)
-
-
-@dataclass(frozen=True, slots=True)
-class OpenDrive:
-    header: Header
-    roads: tuple[Road, ...]
-    junctions: tuple[Junction, ...] = ()
 
 
 # =========================================================================== writer

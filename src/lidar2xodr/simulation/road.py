@@ -29,7 +29,8 @@ from lidar2xodr.config import Profile, load_profile
 from lidar2xodr.errors import InputError
 from lidar2xodr.geo import LocalFrame
 from lidar2xodr.geometry import eval_cubics, sample_plan_view
-from lidar2xodr.io.opendrive import (
+from lidar2xodr.model import FloatArray, IntArray, OsmWay
+from lidar2xodr.model.opendrive import (
     Arc,
     Connection,
     Cubic,
@@ -46,7 +47,6 @@ from lidar2xodr.io.opendrive import (
     RoadMark,
     Spiral,
 )
-from lidar2xodr.model import FloatArray, IntArray, OsmWay
 
 log = logging.getLogger(__name__)
 
