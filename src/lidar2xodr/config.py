@@ -16,6 +16,7 @@ from typing import Any
 from pydantic import BaseModel, ConfigDict, ValidationError
 
 from lidar2xodr.errors import ConfigError
+from lidar2xodr.files import toml_text
 
 
 class _Frozen(BaseModel):
@@ -213,29 +214,7 @@ def loads_config(text: str, *, where: str, profile: str | None = None) -> Config
 
 def dump_config(config: Config) -> str:
     """The resolved config as TOML text (sections, then keys, in model order)."""
-    lines: list[str] = []
-    _dump_table(config.model_dump(), [], lines)
-    return "\n".join(lines).strip() + "\n"
-
-
-def _dump_table(table: dict[str, Any], path: list[str], lines: list[str]) -> None:
-    scalars = {k: v for k, v in table.items() if not isinstance(v, dict)}
-    if path:
-        lines.append(f"\n[{'.'.join(path)}]")
-    lines.extend(f"{key} = {_toml_value(value)}" for key, value in scalars.items())
-    for key, value in table.items():
-        if isinstance(value, dict):
-            _dump_table(value, [*path, key], lines)
-
-
-def _toml_value(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(value, list):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    return repr(value)
+    return toml_text(config.model_dump())
 
 
 def _read_text(path: Path) -> str:

@@ -966,7 +966,7 @@ def _run_stats(workspace: Workspace, report: Any, times: Mapping[str, float]) ->
 def _write_json_atomic(path: Path, data: Any) -> None:
     import json
 
-    from lidar2xodr.segmentation.workspace import atomic_write_bytes
+    from lidar2xodr.files import atomic_write_bytes
 
     atomic_write_bytes(path, (json.dumps(data, indent=2, sort_keys=True) + "\n").encode())
 

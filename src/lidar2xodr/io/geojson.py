@@ -7,14 +7,13 @@ it names the file and the feature that is wrong.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from lidar2xodr.errors import InputError
+from lidar2xodr.files import atomic_write_text
 
 _WGS84_NAMES = {
     "urn:ogc:def:crs:OGC:1.3:CRS84",
@@ -58,14 +57,7 @@ def write_geojson(path: Path, features: Sequence[Feature]) -> None:
     """Write atomically (temporary file in the same folder, then rename)."""
     text = features_to_text(features)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as handle:
-            handle.write(text)
-        Path(tmp).replace(path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    atomic_write_text(path, text)
 
 
 def read_geojson(path: Path) -> list[Feature]:

@@ -10,8 +10,6 @@ from __future__ import annotations
 
 import logging
 import math
-import os
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -19,6 +17,7 @@ from typing import Any
 from lxml import etree
 
 from lidar2xodr.errors import OpenDriveError
+from lidar2xodr.files import atomic_write_bytes
 from lidar2xodr.model.opendrive import (
     Arc,
     Connection,
@@ -59,17 +58,8 @@ def opendrive_to_bytes(doc: OpenDrive) -> bytes:
 
 
 def write_opendrive(doc: OpenDrive, path: Path) -> None:
-    """Write atomically: a temp file in the same folder, then ``os.replace``."""
-    data = opendrive_to_bytes(doc)
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as stream:
-            stream.write(data)
-        Path(tmp).replace(path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    """Write atomically (:func:`lidar2xodr.files.atomic_write_bytes`)."""
+    atomic_write_bytes(Path(path), opendrive_to_bytes(doc))
 
 
 def _num(value: float, where: str) -> str:

@@ -8,12 +8,11 @@ and after their last (``VisibilityAction``), so they do not stand on the road me
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 from lxml import etree
 
+from lidar2xodr.files import atomic_write_bytes
 from lidar2xodr.model import FloatArray
 from lidar2xodr.model.openscenario import EntityTrack, Scenario
 
@@ -170,14 +169,7 @@ def scenario_to_bytes(scenario: Scenario) -> bytes:
 
 
 def write_scenario(scenario: Scenario, path: Path) -> None:
-    """Write atomically: a temporary file in the same folder, then rename."""
+    """Write atomically (:func:`lidar2xodr.files.atomic_write_bytes`)."""
     data = scenario_to_bytes(scenario)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-        Path(tmp).replace(path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    atomic_write_bytes(path, data)

@@ -35,9 +35,7 @@ import bz2
 import gzip
 import logging
 import math
-import os
 import re
-import tempfile
 import zlib
 from collections import Counter
 from collections.abc import Collection, Iterable, Mapping, Sequence
@@ -47,6 +45,7 @@ from typing import Any, Literal
 from xml.sax.saxutils import quoteattr
 
 from lidar2xodr.errors import OsmError
+from lidar2xodr.files import atomic_write_text
 from lidar2xodr.io import countries
 from lidar2xodr.model import OsmEdge, OsmNetwork, OsmWay
 
@@ -526,14 +525,7 @@ def write_osm(
     """
     path = Path(path)
     text = "".join(_xml_lines(nodes, ways))
-    handle, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(handle, "w", encoding="utf-8", newline="\n") as stream:
-            stream.write(text)
-        Path(tmp_name).replace(path)
-    except BaseException:
-        Path(tmp_name).unlink(missing_ok=True)
-        raise
+    atomic_write_text(path, text)
 
 
 def _xml_lines(

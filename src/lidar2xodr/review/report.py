@@ -28,11 +28,12 @@ from pyproj import CRS, Transformer
 from pyproj.exceptions import CRSError
 
 from lidar2xodr.errors import InputError, OpenDriveError, SegmentError, WorkspaceError
+from lidar2xodr.files import atomic_write_bytes
 from lidar2xodr.model import FloatArray, SegmentResult, SegmentStatus
 from lidar2xodr.model.opendrive import OpenDrive
 from lidar2xodr.review.html import Table, render_page
 from lidar2xodr.review.overview import overview_png, simple_segment_png
-from lidar2xodr.segmentation.workspace import SegmentRecord, Workspace, atomic_write_bytes
+from lidar2xodr.segmentation.workspace import SegmentRecord, Workspace
 
 log = logging.getLogger(__name__)
 

@@ -40,7 +40,7 @@ from collections.abc import Iterable, Iterator, Mapping
 from contextlib import contextmanager, suppress
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
-from typing import IO, Any, BinaryIO, Self
+from typing import IO, Any, Self
 
 import numpy as np
 from fsspec.core import split_protocol, url_to_fs  # type: ignore[import-untyped]
@@ -49,6 +49,7 @@ from numpy.typing import NDArray
 
 from lidar2xodr.config import Config, dump_config, loads_config
 from lidar2xodr.errors import ConfigError, WorkspaceError
+from lidar2xodr.files import atomic_open
 from lidar2xodr.geo import LocalFrame
 from lidar2xodr.model import (
     OsmEdge,
@@ -497,26 +498,7 @@ def result_from_files(arrays: Mapping[str, NDArray[Any]], meta: Mapping[str, Any
     )
 
 
-# --------------------------------------------------------------------------- atomic files
-@contextmanager
-def atomic_open(path: Path) -> Iterator[BinaryIO]:
-    """A binary file handle whose content replaces ``path`` only when the block succeeds."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            yield handle
-        Path(tmp).replace(path)  # atomic on POSIX (os.replace)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file in the same folder."""
-    with atomic_open(path) as handle:
-        handle.write(data)
-
-
+# --------------------------------------------------------------------------- files
 def _write_text(at: _Location, name: str, text: str) -> None:
     with _atomic_open_at(at, name) as handle:
         handle.write(text.encode("utf-8"))

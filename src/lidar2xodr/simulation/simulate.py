@@ -24,6 +24,7 @@ import numpy as np
 
 from lidar2xodr import __version__
 from lidar2xodr.errors import InputError
+from lidar2xodr.files import atomic_open, atomic_write_text, toml_text
 from lidar2xodr.io.opendrive import write_opendrive
 from lidar2xodr.simulation.drive import DriveStats, EgoTruth, simulate_ego, write_drive
 from lidar2xodr.simulation.osm_map import write_map
@@ -37,6 +38,7 @@ OUTPUT_FILES = ("drive", "map.osm", "ground_truth.xodr", "ground_truth.npz", "sc
 _NPZ_DATE = (1980, 1, 1, 0, 0, 0)
 _EGO_RATE_HZ = 100.0
 _ROAD_SHARE = 0.05  # progress share of building the road and the ego motion
+_SECTIONS = ("road", "drive", "gnss", "lidar", "traffic")
 
 
 @dataclass(frozen=True, slots=True)
@@ -91,7 +93,7 @@ def simulate(
         write_map(road, tmp / "map.osm")
         write_opendrive(road.odr, tmp / "ground_truth.xodr")
         write_npz(tmp / "ground_truth.npz", truth_arrays(road, ego))
-        (tmp / "scenario.toml").write_text(scenario_toml(scenario, storage), encoding="utf-8")
+        atomic_write_text(tmp / "scenario.toml", scenario_toml(scenario, storage))
         files = list(OUTPUT_FILES)
         if plot:
             from lidar2xodr.simulation.plot import plot_window
@@ -214,7 +216,10 @@ def _superelevation(road: SimRoad, s: np.ndarray[Any, Any]) -> np.ndarray[Any, A
 
 def write_npz(path: Path, arrays: Mapping[str, np.ndarray[Any, Any]]) -> None:
     """``np.savez_compressed`` with fixed zip dates, so the same arrays give the same bytes."""
-    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as archive:
+    with (
+        atomic_open(path) as handle,
+        zipfile.ZipFile(handle, "w", compression=zipfile.ZIP_DEFLATED) as archive,
+    ):
         for name in sorted(arrays):
             buffer = io.BytesIO()
             np.lib.format.write_array(
@@ -239,22 +244,5 @@ def scenario_toml(scenario: Scenario, storage: str) -> str:
         "storage": storage,
         "lidar2xodr_version": __version__,
     }
-    lines = [f"{k} = {_toml(v)}" for k, v in top.items()]
-    for section in ("road", "drive", "gnss", "lidar", "traffic"):
-        lines.append(f"\n[{section}]")
-        for key, value in asdict(getattr(scenario, section)).items():
-            if value is not None:
-                lines.append(f"{key} = {_toml(value)}")
-    return "\n".join(lines) + "\n"
-
-
-def _toml(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(value, list | tuple):
-        return "[" + ", ".join(_toml(v) for v in value) + "]"
-    if isinstance(value, float):
-        return repr(value)
-    return str(value)
+    sections = {name: asdict(getattr(scenario, name)) for name in _SECTIONS}
+    return toml_text({**top, **sections})
