@@ -6,7 +6,7 @@ For each scenario the simulator writes a 1.4 km drive into ``benchmarks/work/mat
 same local map frame:
 
 (a) :func:`lidar2xodr.segmentation.matching.match_trajectory` with the config defaults, passed
-    as ``pipeline._match`` passes them (paper III-B plus heading, continuity, layer and
+    as ``pipeline.stages.match_poses`` passes them (paper III-B plus heading, continuity, layer and
     along-track terms, min-sum decoding).
 (b) leuvenmapmatching's ``DistanceMatcher`` (Newson & Krumm HMM) on an ``InMemMap`` of the
     same directed edges (``use_latlon=False``, locations ``(y, x)`` in metres, rtree index of
@@ -51,7 +51,7 @@ from lidar2xodr.geo import LocalFrame, trajectory_to_map
 from lidar2xodr.io.osm import read_osm
 from lidar2xodr.io.rosbag import DriveReader
 from lidar2xodr.model import IntArray, OsmNetwork, PoseSeries
-from lidar2xodr.pipeline import match_poses
+from lidar2xodr.pipeline.stages import match_poses
 from lidar2xodr.segmentation.matching import edge_coordinates
 from lidar2xodr.simulation.simulate import simulate
 

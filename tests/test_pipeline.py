@@ -15,13 +15,10 @@ import pytest
 from lidar2xodr.config import Config, load_config
 from lidar2xodr.errors import InputError, SegmentError, WorkspaceError
 from lidar2xodr.model import SegmentResult, SegmentStatus, Trajectory
-from lidar2xodr.pipeline import (
-    SegmentOutcome,
-    extract_task,
-    make_executor,
-    run_segments,
-    segment_drive,
-)
+from lidar2xodr.pipeline import _reconcile, segment_drive
+from lidar2xodr.pipeline.executor import SegmentOutcome, make_executor, run_segments
+from lidar2xodr.pipeline.tasks import extract_task
+from lidar2xodr.reconcile import neighbours_of, off_by_lane
 from lidar2xodr.segmentation.reduce import height_mask
 from lidar2xodr.segmentation.workspace import Workspace
 from tests.segmentation import synthetic
@@ -238,7 +235,7 @@ def test_process_pool_and_dask_give_the_same_workspace_as_in_process(
 def test_extract_task_runs_extraction_and_writes_the_result(
     built: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from lidar2xodr import extraction
+    from lidar2xodr.pipeline import stages
 
     ws = copy_of(built, tmp_path)
 
@@ -250,7 +247,7 @@ def test_extract_task_runs_extraction_and_writes_the_result(
             raise SegmentError(f"{segment_id}: too few points")
         return SegmentResult(segment_id, np.zeros((2, 3)), {}, np.array([3.75]), (), {"stripes": 3})
 
-    monkeypatch.setattr(extraction, "extract_segment", fake, raising=False)
+    monkeypatch.setattr(stages, "extract_segment", fake)
     outcome = extract_task(str(ws.path), "w1-e0-f")
     assert outcome.status is SegmentStatus.DONE
     assert outcome.quality == {"stripes": 3}
@@ -266,27 +263,27 @@ def test_extract_task_runs_extraction_and_writes_the_result(
 def test_a_segment_a_lane_off_both_neighbours_gets_a_second_chance(
     built: Path, tmp_path: Path
 ) -> None:
-    from lidar2xodr.pipeline import _neighbour_ids, _off_by_lane, _second_chance
-
     ws = copy_of(built, tmp_path)
-    middle = next(s for s in ws.segment_ids() if len(_neighbour_ids(ws, s)) >= 2)
+    ids = ws.segment_ids()
+    edges = {i: ws.read_segment(i).edge for i in ids}
+    middle = next(s for s in ids if len(neighbours_of(s, ids, edges)) >= 2)
     line = np.stack([np.arange(-100.0, 1100.0, 0.5), np.zeros(2400), np.zeros(2400)], axis=1)
 
     def result(segment_id: str, shift_m: float) -> SegmentResult:
         moved = line + np.array([0.0, shift_m, 0.0])
         return SegmentResult(segment_id, moved, {}, np.array([3.75]), (), {})
 
-    neighbours = [result(other, 0.0) for other in _neighbour_ids(ws, middle)]
+    neighbours = [result(other, 0.0) for other in neighbours_of(middle, ids, edges)]
     for shift_m, expected in ((0.0, False), (0.3, False), (3.75, True), (-3.75, True)):
-        assert _off_by_lane(result(middle, shift_m), neighbours, min_offset_m=1.875) is expected
+        assert off_by_lane(result(middle, shift_m), neighbours, min_offset_m=1.875) is expected
     # with one neighbour only, who is wrong is unknown: no retry
-    assert not _off_by_lane(result(middle, 3.75), neighbours[:1], min_offset_m=1.875)
+    assert not off_by_lane(result(middle, 3.75), neighbours[:1], min_offset_m=1.875)
     # the build's second pass picks it up from the stored results
     for r in [*neighbours, result(middle, 3.75)]:
         ws.write_result(r)
     records = ws.manifest()
     done = [*(r.segment_id for r in neighbours), middle]
     ws.update_manifest(replace(records[i], status=SegmentStatus.DONE) for i in done)
-    assert middle in _second_chance(ws)
+    assert middle in _reconcile(ws)
     ws.write_result(result(middle, 0.0))
-    assert middle not in _second_chance(ws)
+    assert middle not in _reconcile(ws)

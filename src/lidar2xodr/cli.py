@@ -526,7 +526,7 @@ def evaluate_cmd(
 @click.option("--jobs", type=int, help="Worker processes (default: all cores).")
 def demo_cmd(out: Path, scenario: str, length_km: float, jobs: int | None) -> None:
     """Simulate a short drive, build its map, evaluate it against the truth (a few minutes)."""
-    from lidar2xodr.pipeline import run_demo
+    from lidar2xodr.demo import run_demo
 
     with ProgressReporter() as progress:
         result = run_demo(out, scenario=scenario, length_km=length_km, jobs=jobs, progress=progress)

@@ -6,7 +6,7 @@ import numpy as np
 
 from lidar2xodr.errors import SegmentError
 from lidar2xodr.model import SegmentResult, SegmentStatus
-from lidar2xodr.pipeline import SegmentOutcome
+from lidar2xodr.pipeline.executor import SegmentOutcome
 from lidar2xodr.segmentation.workspace import Workspace
 
 

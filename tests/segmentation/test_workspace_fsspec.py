@@ -16,7 +16,7 @@ import pytest
 from lidar2xodr.config import load_config
 from lidar2xodr.errors import WorkspaceError
 from lidar2xodr.model import PoseSeries, SegmentData, SegmentResult, SegmentStatus
-from lidar2xodr.pipeline import run_segments
+from lidar2xodr.pipeline.executor import run_segments
 from lidar2xodr.segmentation.workspace import SegmentRecord, Workspace, segment_to_json
 from tests.segmentation import synthetic
 from tests.segmentation.tasks import mixed_task

@@ -1,0 +1,301 @@
+"""The conductor, read as Fig. 2 of the paper: segment, extract per segment, reconcile, export.
+
+It knows the order of the stages and hands the per-segment work to an executor; the work
+itself is in the steps (:mod:`~lidar2xodr.segmentation`, :mod:`~lidar2xodr.extraction`,
+:mod:`~lidar2xodr.reconcile`, :mod:`~lidar2xodr.export`), the config is mapped onto them in
+:mod:`.stages`, files are read and written by :mod:`lidar2xodr.io`.
+
+- :func:`segment_drive` (III-B, III-C reduction): poses of every bag -> map matching ->
+  segments -> one streaming pass over the LiDAR that reduces each frame and routes it to its
+  segment(s) -> the workspace.
+- :func:`build`: segments -> extraction of every segment (:mod:`.executor`, :mod:`.tasks`)
+  -> second pass for the segments reconciliation picks -> :func:`export_workspace`.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import replace
+from pathlib import Path
+
+from lidar2xodr.config import Config
+from lidar2xodr.errors import InputError, WorkspaceError
+from lidar2xodr.export import ExportReport
+from lidar2xodr.geo import LocalFrame, trajectory_to_map
+from lidar2xodr.model import SegmentStatus
+from lidar2xodr.pipeline import inputs, stages
+from lidar2xodr.pipeline.executor import FINISHED, Progress, run_segments
+from lidar2xodr.pipeline.stats import RunStats, run_stats, write_run_stats
+from lidar2xodr.pipeline.tasks import extract_task, neighbour_task
+from lidar2xodr.segmentation.router import BagProgress, SegmentRouter
+from lidar2xodr.segmentation.segments import MatchedDrive
+from lidar2xodr.segmentation.workspace import Workspace
+
+__all__ = [
+    "Progress",
+    "RunStats",
+    "build",
+    "export_workspace",
+    "segment_drive",
+    "write_drive_scenario",
+]
+
+log = logging.getLogger(__name__)
+
+
+def segment_drive(
+    bags: Sequence[Path],
+    osm: Path,
+    workspace: Path,
+    *,
+    config: Config,
+    lidar_topic: str | None = None,
+    fix_topic: str | None = None,
+    imu_topic: str | None = None,
+    odom_topic: str | None = None,
+    calib: Path | None = None,
+    force: bool = False,
+    progress: Progress | None = None,
+) -> Workspace:
+    """Build the segment store of a drive (paper III-B, and III-C steps 2-3 while reading).
+
+    Every bag is one recording (a ROS 2 bag folder or a ROS 1 file). The poses are read
+    first, map-matched and cut into segments; then the LiDAR of each bag is streamed once
+    through the :class:`~lidar2xodr.segmentation.router.SegmentRouter`. An existing
+    workspace built from the same inputs is returned as it is, unless ``force``.
+    """
+    from lidar2xodr.io.osm import read_osm
+
+    topics = {"lidar": lidar_topic, "fix": fix_topic, "imu": imu_topic, "odom": odom_topic}
+    if not bags:
+        raise InputError("no bag given")
+    stamp = inputs.fingerprint(bags, osm, config, topics, calib)
+    reused = inputs.reusable(workspace, stamp, force=force)
+    if reused is not None:
+        log.info("%s: segments already built from the same inputs", workspace)
+        return reused
+    network = read_osm(osm, highway_classes=config.profile.road_classes)
+    read = [inputs.read_poses(bag, topics, calib) for bag in bags]
+    read.sort(key=lambda b: int(b.trajectory.time_ns[0]) if len(b.trajectory) else 0)
+    frame = inputs.frame_of(read)
+    drives = []
+    for bag in read:
+        poses = trajectory_to_map(bag.trajectory, frame)
+        match = stages.match_poses(poses, network, frame, config=config)
+        log.info(
+            "%s: %d of %d timesteps matched (%.2f %%)",
+            bag.name,
+            len(match) - match.unmatched_count,
+            len(match),
+            100 * match.matched_share,
+        )
+        drives.append(MatchedDrive(bag.name, poses, match))
+    segments = stages.cut_segments(drives, network, frame, config=config)
+    if not segments:
+        names = ", ".join(b.name for b in read)
+        raise InputError(f"{names}: no timestep matched an OSM edge of {osm}")
+    store = Workspace.create(
+        workspace, config=config, frame=frame, network=network, inputs=stamp, overwrite=True
+    )
+    router = SegmentRouter(
+        store,
+        segments,
+        poses={d.bag: d.poses for d in drives},
+        extrinsics={b.name: b.extrinsic for b in read},
+        params=config.segmentation,
+    )
+    for bag in read:
+        if router.needs(bag.name):
+            frames = inputs.lidar_frames(bag.path, topics, calib)
+            router.stream(bag.name, frames, bag.extrinsic, _bag_progress(bag.name, progress))
+    router.finish()
+    store.mark_segmented()
+    log.info("%s: %d segments", workspace, len(segments))
+    return store
+
+
+def _bag_progress(name: str, progress: Progress | None) -> BagProgress | None:
+    if progress is None:
+        return None
+    return lambda done_s, total_s: progress(f"lidar {name}", done_s, total_s)
+
+
+def build(
+    bags: Sequence[Path],
+    osm: Path,
+    out: Path,
+    *,
+    workspace: Path,
+    config: Config,
+    jobs: int | None = None,
+    scheduler: str | None = None,
+    dask_workers: int | None = None,
+    lidar_topic: str | None = None,
+    fix_topic: str | None = None,
+    imu_topic: str | None = None,
+    calib: Path | None = None,
+    scenario: Path | None = None,
+    objects_topic: str | None = None,
+    min_track_s: float = 2.0,
+    force: bool = False,
+    progress: Progress | None = None,
+) -> RunStats:
+    """The main job, Fig. 2 of the paper: segment -> extract every segment -> reconcile ->
+    export. Run statistics go to ``run_stats.json`` in the workspace."""
+    times: dict[str, float] = {}
+    clock = time.perf_counter()
+    store = segment_drive(
+        bags,
+        osm,
+        workspace,
+        config=config,
+        lidar_topic=lidar_topic,
+        fix_topic=fix_topic,
+        imu_topic=imu_topic,
+        calib=calib,
+        force=force,
+        progress=progress,
+    )
+    times["segment"], clock = time.perf_counter() - clock, time.perf_counter()
+    run_segments(
+        store,
+        extract_task,
+        jobs=jobs,
+        scheduler=scheduler,
+        dask_workers=dask_workers,
+        force=force,
+        progress=progress,
+    )
+    retry = _reconcile(store)
+    if retry:
+        log.info("%d segments again with their neighbours: %s", len(retry), ", ".join(retry))
+        run_segments(
+            store,
+            neighbour_task,
+            retry,
+            jobs=jobs,
+            scheduler=scheduler,
+            dask_workers=dask_workers,
+            force=True,
+            progress=progress,
+        )
+    times["extract"], clock = time.perf_counter() - clock, time.perf_counter()
+    report = export_workspace(store, out)
+    times["export"], clock = time.perf_counter() - clock, time.perf_counter()
+    if scenario is not None:
+        write_drive_scenario(
+            bags, out, scenario, objects_topic=objects_topic, min_track_s=min_track_s
+        )
+        times["scenario"] = time.perf_counter() - clock
+    stats = run_stats(store, report, times)
+    write_run_stats(store.path / "run_stats.json", stats)
+    return stats
+
+
+def _reconcile(workspace: Workspace) -> list[str]:
+    """The segments :mod:`lidar2xodr.reconcile` sends to the second pass (each segment and
+    result read once: a drive has thousands of segments)."""
+    ids = workspace.segment_ids()
+    edges = {i: workspace.read_segment(i).edge for i in ids}
+    results = {i: workspace.read_result(i) for i in ids}
+    statuses = {i: r.status for i, r in workspace.manifest().items()}
+    return stages.reconcile(statuses, edges, results, config=workspace.config)
+
+
+def export_workspace(
+    workspace: Workspace, out: Path, *, accuracy_m: float | None = None
+) -> ExportReport:
+    """Export the map from the results in ``workspace`` (paper III-H); no reprocessing.
+
+    Uses every result whose status is done, flagged or manual; failed segments are listed
+    in the report for manual work. Segments the export flags (lateral offset to a neighbour)
+    get status flagged with the reason in the manifest.
+    """
+    from lidar2xodr.io.opendrive import write_opendrive
+
+    manifest = workspace.manifest()
+    if not manifest:
+        raise WorkspaceError(f"{workspace.location}: no segments (run segment or build first)")
+    segments = [workspace.read_segment(s) for s in workspace.segment_ids()]
+    results = []
+    for segment in segments:
+        if manifest[segment.id].status in FINISHED:
+            result = workspace.read_result(segment.id)
+            if result is not None:
+                results.append(result)
+    failed = [s.id for s in segments if s.id not in {r.segment_id for r in results}]
+    doc, report = stages.export(
+        results,
+        segments,
+        workspace.network,
+        frame=workspace.frame,
+        config=workspace.config,
+        failed=failed,
+        accuracy_m=accuracy_m,
+    )
+    write_opendrive(doc, out)
+    _record_flags(workspace, report.flagged)
+    return report
+
+
+def _record_flags(workspace: Workspace, flagged: Mapping[str, tuple[str, ...]]) -> None:
+    manifest = workspace.manifest()
+    changed = [
+        replace(
+            manifest[segment_id],
+            status=SegmentStatus.FLAGGED,
+            reason="; ".join(reasons),
+            flags=tuple(reasons),
+        )
+        for segment_id, reasons in sorted(flagged.items())
+        if segment_id in manifest and manifest[segment_id].status is SegmentStatus.DONE
+    ]
+    if changed:
+        workspace.update_manifest(changed)
+
+
+def write_drive_scenario(
+    bags: Sequence[Path],
+    xodr: Path,
+    out: Path,
+    *,
+    objects_topic: str | None = None,
+    min_track_s: float = 2.0,
+    fix_topic: str | None = None,
+    imu_topic: str | None = None,
+) -> int:
+    """OpenSCENARIO of the recorded drive on ``xodr`` (paper IV): ego + tracked objects in
+    the map's own projection; the map referenced relative to ``out``. Returns the number of
+    entities written."""
+    from lidar2xodr.export.scenario import build_scenario
+    from lidar2xodr.io.opendrive import read_opendrive
+    from lidar2xodr.io.openscenario import write_scenario
+    from lidar2xodr.io.rosbag import DriveReader
+
+    header = read_opendrive(xodr).header
+    try:
+        frame = LocalFrame.from_proj_string(header.geo_reference)
+    except ValueError as err:
+        raise InputError(f"{xodr}: geoReference is not a lidar2xodr frame: {err}") from err
+    with DriveReader(
+        list(bags),
+        fix_topic=fix_topic,
+        imu_topic=imu_topic,
+        objects_topic=objects_topic,
+        require_lidar=False,
+    ) as reader:
+        if reader.selection.objects is None:
+            raise InputError(f"{bags[0]}: no object list topic (give --objects-topic)")
+        trajectory = reader.read_trajectory()
+        scenario = build_scenario(
+            trajectory,
+            reader.iter_objects(),
+            frame=frame,
+            xodr_relpath=os.path.relpath(xodr.resolve(), out.resolve().parent),
+            min_track_s=min_track_s,
+        )
+    write_scenario(scenario, out)
+    return len(scenario.tracks)

@@ -1,0 +1,230 @@
+"""The executors: segments as independent units of work, one code path for all of them.
+
+In-process (``jobs=1``), a local process pool (``jobs=N``) or Dask distributed (an existing
+scheduler or a local cluster). A unit of work is a top-level function
+``task(workspace location, segment id) -> SegmentOutcome``: picklable, and workers on other
+machines open the workspace through its URL. Only the parent process writes the manifest
+(:func:`run_segments`), once per outcome as it arrives, so a run killed at any time resumes
+where it stopped. Outcomes arrive in completion order, which depends on the machine: nothing
+that decides the map may depend on it (STYLE.md 13); :func:`run_segments` returns them keyed
+by segment id.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import uuid
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+from contextlib import contextmanager
+from dataclasses import dataclass, field, replace
+from multiprocessing import get_context
+from typing import Any, Protocol
+
+from lidar2xodr.errors import InputError, SegmentError, WorkspaceError
+from lidar2xodr.model import SegmentStatus
+from lidar2xodr.segmentation.workspace import SegmentRecord, Workspace
+
+log = logging.getLogger(__name__)
+
+#: ``progress(stage, done, total)``: called as work advances (the CLI draws a bar).
+Progress = Callable[[str, float, float], None]
+
+#: Statuses a resumed run does not redo (``force`` redoes them).
+FINISHED = frozenset({SegmentStatus.DONE, SegmentStatus.FLAGGED, SegmentStatus.MANUAL})
+
+
+@dataclass(frozen=True, slots=True)
+class SegmentOutcome:
+    """What one unit of work reports back to the parent (goes into the manifest)."""
+
+    status: SegmentStatus
+    reason: str = ""
+    time_s: float = 0.0
+    quality: Mapping[str, float | int | str] = field(default_factory=dict)
+    flags: tuple[str, ...] = ()
+
+
+#: A unit of work: (workspace folder or fsspec URL, segment id) -> outcome; top-level and
+#: picklable (workers on other machines open the workspace through the URL).
+SegmentTask = Callable[[str, str], SegmentOutcome]
+
+
+class Executor(Protocol):
+    """Runs a task on segments; yields each outcome as it arrives."""
+
+    def run(
+        self, task: SegmentTask, workspace: str, segment_ids: Sequence[str]
+    ) -> Iterator[tuple[str, SegmentOutcome | Exception]]:
+        """(segment id, outcome or the exception it raised), in completion order."""
+        ...
+
+
+class _Inline:
+    """jobs=1: in this process, one segment after the other."""
+
+    def run(
+        self, task: SegmentTask, workspace: str, segment_ids: Sequence[str]
+    ) -> Iterator[tuple[str, SegmentOutcome | Exception]]:
+        for segment_id in segment_ids:
+            try:
+                yield segment_id, task(workspace, segment_id)
+            except Exception as err:  # recorded as the segment's failure
+                yield segment_id, err
+
+
+class _Pool:
+    """jobs=N: a local process pool (spawned workers: safe next to threads)."""
+
+    def __init__(self, jobs: int) -> None:
+        self._jobs = jobs
+
+    def run(
+        self, task: SegmentTask, workspace: str, segment_ids: Sequence[str]
+    ) -> Iterator[tuple[str, SegmentOutcome | Exception]]:
+        with ProcessPoolExecutor(self._jobs, mp_context=get_context("spawn")) as pool:
+            futures: dict[Future[SegmentOutcome], str] = {
+                pool.submit(task, workspace, s): s for s in segment_ids
+            }
+            try:
+                for future in as_completed(futures):
+                    yield futures[future], _outcome_of(future)
+            finally:
+                for future in futures:
+                    future.cancel()
+
+
+class _Dask:
+    """A Dask distributed client: an existing scheduler or a local cluster started here."""
+
+    def __init__(self, scheduler: str | None, workers: int | None) -> None:
+        self._scheduler = scheduler
+        self._workers = workers
+
+    def run(
+        self, task: SegmentTask, workspace: str, segment_ids: Sequence[str]
+    ) -> Iterator[tuple[str, SegmentOutcome | Exception]]:
+        from distributed import Client, LocalCluster
+        from distributed import as_completed as dask_completed
+
+        run = uuid.uuid4().hex[:12]
+        with _dask_client(Client, LocalCluster, self._scheduler, self._workers) as client:
+            futures = {
+                client.submit(task, workspace, s, pure=False, key=f"segment-{s}-{run}"): s
+                for s in segment_ids
+            }
+            for future in dask_completed(list(futures)):  # type: ignore[no-untyped-call]
+                try:
+                    outcome: SegmentOutcome | Exception = future.result()
+                except Exception as err:  # recorded as the segment's failure
+                    outcome = err
+                yield futures[future], outcome
+
+
+@contextmanager
+def _dask_client(
+    client_cls: Any, cluster_cls: Any, scheduler: str | None, workers: int | None
+) -> Iterator[Any]:
+    if scheduler is not None:
+        with client_cls(scheduler) as client:
+            yield client
+        return
+    with (
+        cluster_cls(
+            n_workers=workers or 1,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
+        ) as cluster,
+        client_cls(cluster) as client,
+    ):
+        yield client
+
+
+def _outcome_of(future: Future[SegmentOutcome]) -> SegmentOutcome | Exception:
+    try:
+        return future.result()
+    except Exception as err:  # recorded as the segment's failure
+        return err
+
+
+def make_executor(
+    *, jobs: int | None = None, scheduler: str | None = None, dask_workers: int | None = None
+) -> Executor:
+    """The executor for the options: Dask if a scheduler or Dask workers are given, else a
+    process pool of ``jobs`` workers (default: all cores), in-process for ``jobs=1``."""
+    if scheduler is not None or dask_workers is not None:
+        if dask_workers is not None and dask_workers < 1:
+            raise InputError(f"--dask-workers must be at least 1, got {dask_workers}")
+        return _Dask(scheduler, dask_workers)
+    count = jobs if jobs is not None else (os.cpu_count() or 1)
+    if count < 1:
+        raise InputError(f"--jobs must be at least 1, got {count}")
+    return _Inline() if count == 1 else _Pool(count)
+
+
+def run_segments(
+    workspace: Workspace,
+    task: SegmentTask,
+    segment_ids: Sequence[str] | None = None,
+    *,
+    jobs: int | None = None,
+    scheduler: str | None = None,
+    dask_workers: int | None = None,
+    force: bool = False,
+    progress: Progress | None = None,
+) -> dict[str, SegmentOutcome]:
+    """Run ``task`` on segments (default: all) and record every outcome in the manifest.
+
+    Segments already done, flagged or manual are skipped unless ``force`` (resume). A task
+    that raises is recorded as failed with the exception text as reason; the run goes on.
+    Only this (parent) process writes the manifest, once per outcome as it arrives, so a
+    run killed at any time resumes where it stopped. Returns the outcomes of the segments
+    run (skipped ones are not included). The workspace may live behind an fsspec URL; the
+    tasks get :attr:`Workspace.location` (the folder or the URL) to open it.
+    """
+    manifest = workspace.manifest()
+    wanted = list(manifest) if segment_ids is None else list(segment_ids)
+    unknown = [s for s in wanted if s not in manifest]
+    if unknown:
+        raise WorkspaceError(f"{workspace.location}: unknown segments: {', '.join(unknown)}")
+    todo = [s for s in wanted if force or manifest[s].status not in FINISHED]
+    log.info(
+        "%s: %d segments to run, %d skipped",
+        workspace.location,
+        len(todo),
+        len(wanted) - len(todo),
+    )
+    outcomes: dict[str, SegmentOutcome] = {}
+    if not todo:
+        return outcomes
+    executor = make_executor(jobs=jobs, scheduler=scheduler, dask_workers=dask_workers)
+    for segment_id, result in executor.run(task, workspace.location, todo):
+        outcome = result if isinstance(result, SegmentOutcome) else _failure(segment_id, result)
+        if outcome.status is SegmentStatus.FAILED:
+            workspace.delete_result(segment_id)
+        workspace.update_manifest([_record(manifest[segment_id], outcome)])
+        outcomes[segment_id] = outcome
+        if progress is not None:
+            progress("segments", len(outcomes), len(todo))
+    return outcomes
+
+
+def _failure(segment_id: str, err: BaseException) -> SegmentOutcome:
+    reason = str(err) if isinstance(err, SegmentError) else f"{type(err).__name__}: {err}"
+    log.warning("segment %s failed: %s", segment_id, reason)
+    return SegmentOutcome(SegmentStatus.FAILED, reason)
+
+
+def _record(record: SegmentRecord, outcome: SegmentOutcome) -> SegmentRecord:
+    stripes = outcome.quality.get("stripes", 0)
+    return replace(
+        record,
+        status=outcome.status,
+        reason=outcome.reason,
+        flags=outcome.flags,
+        stripes=stripes if isinstance(stripes, int) else 0,
+        time_s=float(outcome.time_s),
+    )

@@ -1,0 +1,111 @@
+"""Where the config meets the steps: one function per stage maps :class:`Config` onto the
+step's own arguments (STYLE.md 3, 4). Nothing else reads a whole :class:`Config`; the steps
+themselves take plain keyword arguments or their own config section.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+from lidar2xodr.config import Config
+from lidar2xodr.export import ExportReport, export_map
+from lidar2xodr.extraction import extract_segment
+from lidar2xodr.geo import LocalFrame
+from lidar2xodr.model import (
+    OsmEdge,
+    OsmNetwork,
+    PoseSeries,
+    Segment,
+    SegmentData,
+    SegmentResult,
+    SegmentStatus,
+)
+from lidar2xodr.model.opendrive import OpenDrive
+from lidar2xodr.reconcile import second_pass
+from lidar2xodr.segmentation.matching import MatchResult, match_trajectory
+from lidar2xodr.segmentation.segments import MatchedDrive, build_segments
+
+
+def match_poses(
+    poses: PoseSeries, network: OsmNetwork, frame: LocalFrame, *, config: Config
+) -> MatchResult:
+    """Paper III-B map matching of one drive's poses."""
+    params = config.segmentation
+    return match_trajectory(
+        poses,
+        network,
+        frame,
+        radius_m=params.match_radius_m,
+        heading_tolerance_deg=params.heading_tolerance_deg,
+        distance_weight=params.distance_weight,
+        heading_weight_m_per_rad=params.heading_weight_m_per_rad,
+        continuity_penalty_m=params.continuity_penalty_m,
+        layer_penalty_m=params.layer_penalty_m,
+        continuity_gap_s=params.continuity_gap_s,
+        along_weight=params.along_weight,
+        branch_penalty_m=params.branch_penalty_m,
+        branch_hops=params.branch_hops,
+        road_classes=config.profile.road_classes,
+    )
+
+
+def cut_segments(
+    drives: Sequence[MatchedDrive], network: OsmNetwork, frame: LocalFrame, *, config: Config
+) -> list[Segment]:
+    """Paper III-B: one segment per OSM edge driven, passes within the merge window merged."""
+    params, lanes = config.segmentation, config.profile.lanes
+    return build_segments(
+        drives,
+        network,
+        frame,
+        merge_window_h=params.merge_window_h,
+        lane_width_m=lanes.lane_width_m,
+        link_lane_width_m=lanes.link_lane_width_m,
+        shoulder_width_m=lanes.shoulder_width_m,
+        default_lanes=params.default_lanes,
+        default_link_lanes=params.default_link_lanes,
+    )
+
+
+def extract(
+    data: SegmentData, *, config: Config, neighbours: Sequence[SegmentResult] = ()
+) -> SegmentResult:
+    """Paper III-C to III-G for one segment."""
+    return extract_segment(
+        data, profile=config.profile, params=config.extraction, neighbours=neighbours
+    )
+
+
+def reconcile(
+    statuses: Mapping[str, SegmentStatus],
+    edges: Mapping[str, OsmEdge],
+    results: Mapping[str, SegmentResult | None],
+    *,
+    config: Config,
+) -> list[str]:
+    """The segments that get a second pass with their neighbours (half a lane off)."""
+    half_lane_m = config.profile.lanes.lane_width_m / 2
+    return second_pass(statuses, edges, results, min_offset_m=half_lane_m)
+
+
+def export(
+    results: Sequence[SegmentResult],
+    segments: Sequence[Segment],
+    network: OsmNetwork,
+    *,
+    frame: LocalFrame,
+    config: Config,
+    failed: Sequence[str] = (),
+    accuracy_m: float | None = None,
+) -> tuple[OpenDrive, ExportReport]:
+    """Paper III-H: stitch, fit and write the roads, lanes and junctions."""
+    return export_map(
+        results,
+        segments,
+        network,
+        frame=frame,
+        profile=config.profile,
+        params=config.export,
+        failed=failed,
+        accuracy_m=accuracy_m,
+    )

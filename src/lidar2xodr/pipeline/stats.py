@@ -1,0 +1,95 @@
+"""Figures of one run (paper IV: success rate by distance, processing vs driving time)."""
+
+from __future__ import annotations
+
+import json
+import resource
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from lidar2xodr.export import ExportReport
+from lidar2xodr.files import atomic_write_text
+from lidar2xodr.model import SegmentStatus
+from lidar2xodr.segmentation.workspace import Workspace
+
+
+@dataclass(frozen=True, slots=True)
+class RunStats:
+    """Figures of one run (paper IV: success rate by distance, processing vs driving time)."""
+
+    segments: int
+    done: int
+    flagged: int
+    failed: int
+    manual: int
+    driven_length_m: float
+    converted_length_m: float
+    driving_time_s: float
+    processing_time_s: float
+    stage_time_s: Mapping[str, float]
+    peak_memory_mb: float
+    failed_reasons: Mapping[str, str]
+    flagged_reasons: Mapping[str, tuple[str, ...]]
+
+    @property
+    def success_rate(self) -> float:
+        """Share of the driven distance converted into the map."""
+        return self.converted_length_m / self.driven_length_m if self.driven_length_m else 0.0
+
+    @property
+    def real_time_factor(self) -> float:
+        """Processing time / driving time (below 1: faster than real time)."""
+        return self.processing_time_s / self.driving_time_s if self.driving_time_s else 0.0
+
+    def as_dict(self) -> dict[str, Any]:
+        data = {name: getattr(self, name) for name in self.__dataclass_fields__}
+        data["success_rate"] = self.success_rate
+        data["real_time_factor"] = self.real_time_factor
+        data["stage_time_s"] = dict(self.stage_time_s)
+        data["failed_reasons"] = dict(self.failed_reasons)
+        data["flagged_reasons"] = {k: list(v) for k, v in self.flagged_reasons.items()}
+        return data
+
+
+def run_stats(workspace: Workspace, report: ExportReport, times: Mapping[str, float]) -> RunStats:
+    """The run's figures from the manifest, the export report and the stage times."""
+    manifest = workspace.manifest()
+    counts = dict.fromkeys(SegmentStatus, 0)
+    for record in manifest.values():
+        counts[record.status] += 1
+    driving_s = 0.0
+    for segment_id in workspace.segment_ids():
+        for p in workspace.read_segment(segment_id).passes:
+            driving_s += (p.end_ns - p.start_ns) / 1e9
+    peak_kb = max(
+        resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
+        resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss,
+    )
+    return RunStats(
+        segments=len(manifest),
+        done=counts[SegmentStatus.DONE],
+        flagged=counts[SegmentStatus.FLAGGED],
+        failed=counts[SegmentStatus.FAILED],
+        manual=counts[SegmentStatus.MANUAL],
+        driven_length_m=float(report.driven_length_m),
+        converted_length_m=float(report.converted_length_m),
+        driving_time_s=driving_s,
+        processing_time_s=float(sum(times.values())),
+        stage_time_s=dict(times),
+        peak_memory_mb=peak_kb / 1024.0,
+        failed_reasons={
+            k: r.reason for k, r in manifest.items() if r.status is SegmentStatus.FAILED
+        },
+        flagged_reasons={
+            k: r.flags or (r.reason,)
+            for k, r in manifest.items()
+            if r.status is SegmentStatus.FLAGGED
+        },
+    )
+
+
+def write_run_stats(path: Path, stats: RunStats) -> None:
+    """``run_stats.json``: sorted keys, atomic."""
+    atomic_write_text(path, json.dumps(stats.as_dict(), indent=2, sort_keys=True) + "\n")

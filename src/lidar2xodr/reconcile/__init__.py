@@ -1,0 +1,87 @@
+"""Reconciliation across segments: the step between extraction and export (beyond the paper).
+
+The paper processes every segment alone (III-C to III-G) and stitches the results (III-H).
+A segment whose lane assignment was a guess, or that disagrees with both neighbours by a
+lane, is extracted again with its neighbours' results (their borders vote for the border
+index of every stripe that continues theirs). This module decides which segments get that
+second pass and who their neighbours are, from the segments' OSM edges and first results
+alone (no files: the conductor reads the workspace and hands the values over).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import TypeGuard
+
+import numpy as np
+
+from lidar2xodr.model import OsmEdge, SegmentResult, SegmentStatus
+
+__all__ = ["neighbours_of", "off_by_lane", "second_pass", "usable"]
+
+
+def neighbours_of(segment_id: str, ids: Sequence[str], edges: Mapping[str, OsmEdge]) -> list[str]:
+    """Segments sharing an OSM node with this one (the graph neighbours), else the segments
+    before and after it in ``ids`` (time order)."""
+    nodes = {edges[segment_id].from_node, edges[segment_id].to_node}
+    linked = [
+        other
+        for other in ids
+        if other != segment_id and {edges[other].from_node, edges[other].to_node} & nodes
+    ]
+    if linked:
+        return linked
+    k = list(ids).index(segment_id)
+    return [ids[i] for i in (k - 1, k + 1) if 0 <= i < len(ids)]
+
+
+def usable(result: SegmentResult | None) -> TypeGuard[SegmentResult]:
+    """A stored result that did not fail (a neighbour's borders can vote)."""
+    return result is not None and result.status is not SegmentStatus.FAILED
+
+
+def second_pass(
+    statuses: Mapping[str, SegmentStatus],
+    edges: Mapping[str, OsmEdge],
+    results: Mapping[str, SegmentResult | None],
+    *,
+    min_offset_m: float,
+) -> list[str]:
+    """Segments to extract again with their neighbours, in the order of ``statuses`` (time
+    order): failed ones, done ones whose lane assignment was a guess (``ambiguous``), and
+    done ones off by ``min_offset_m`` from every neighbour (:func:`off_by_lane`)."""
+    ids = list(edges)
+    retry = []
+    for segment_id, status in statuses.items():
+        result = results.get(segment_id)
+        if status is SegmentStatus.FAILED:
+            retry.append(segment_id)
+        elif status is SegmentStatus.DONE and result is not None:
+            neighbours = [
+                r for o in neighbours_of(segment_id, ids, edges) if usable(r := results[o])
+            ]
+            if int(result.quality.get("ambiguous", 0) or 0) or off_by_lane(
+                result, neighbours, min_offset_m=min_offset_m
+            ):
+                retry.append(segment_id)
+    return retry
+
+
+def off_by_lane(
+    result: SegmentResult, neighbours: Sequence[SegmentResult], *, min_offset_m: float
+) -> bool:
+    """True when the segment's reference line misses both neighbours' by ``min_offset_m``.
+
+    Consecutive segments meet at their shared OSM node, so their reference lines join to
+    centimetres; a gap of half a lane width or more to both neighbours means this
+    segment's stripes were most likely matched to the wrong borders (else both neighbours
+    would be wrong). With one neighbour only it is unknown which side is wrong: False.
+    """
+    if result.reference_m.shape[0] == 0:
+        return False
+    ends = result.reference_m[[0, -1], :2]
+    gaps = [
+        float(np.hypot(*(n.reference_m[:, None, :2] - ends[None]).transpose(2, 0, 1)).min())
+        for n in neighbours
+    ]
+    return len(gaps) >= 2 and min(gaps) >= min_offset_m
