@@ -11,7 +11,7 @@ For every simulator scenario (or those given), into ``benchmarks/work/<scenario>
 2. ``lidar2xodr build BAG --osm map.osm --out map.xodr --workspace ws --json`` (the command
    line, so the benchmark measures what users run); wall time, peak memory of the process
    tree (``wait4``) and its JSON summary (success rate, stage times) when it prints one;
-3. the OSM-only baseline (:func:`lidar2xodr.evaluation.baseline.osm_baseline`: a smooth
+3. the OSM-only baseline (:func:`lidar2xodr.pipeline.baseline.osm_baseline`: a smooth
    line through the OSM nodes shifted to the left-lane middle, through our own export) and,
    when SUMO is installed, netconvert's map of the same ``map.osm``;
 4. ``lidar2xodr evaluate MAPS --reference ground_truth.xodr --json`` twice: with the paper's
@@ -243,10 +243,10 @@ def build_step(run: Run, sim_dir: Path, out_dir: Path, jobs: int | None) -> Path
 
 def baseline_step(run: Run, sim_dir: Path, out_dir: Path) -> Path | None:
     from lidar2xodr.config import ExportConfig, load_profile
-    from lidar2xodr.evaluation.baseline import osm_baseline
     from lidar2xodr.geo import LocalFrame
     from lidar2xodr.io.opendrive import write_opendrive
     from lidar2xodr.io.osm import read_osm
+    from lidar2xodr.pipeline.baseline import osm_baseline
     from lidar2xodr.simulation.scenarios import get_scenario
 
     try:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import json
 import logging
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -78,6 +78,45 @@ existing_path = click.Path(exists=True, path_type=Path)
 out_path = click.Path(dir_okay=True, path_type=Path)
 
 
+#: A click option (or a group of them) applied to a command function.
+_Decorator = Callable[[Callable[..., Any]], Callable[..., Any]]
+
+
+def _options(*options: _Decorator) -> _Decorator:
+    """One decorator for a group of options shared by several commands (in this order)."""
+
+    def apply(func: Callable[..., Any]) -> Callable[..., Any]:
+        for option in reversed(options):
+            func = option(func)
+        return func
+
+    return apply
+
+
+#: --gnss-topic / --imu-topic: the pose topics of a bag.
+_pose_topic_options = _options(
+    click.option("--gnss-topic", help="NavSatFix topic (default: auto-detect)."),
+    click.option("--imu-topic", help="Imu topic (default: auto-detect)."),
+)
+#: The topics and the extrinsic of a bag: what `inspect`, `segment` and `build` read.
+_bag_options = _options(
+    click.option("--lidar-topic", help="LiDAR topic (default: auto-detect by type)."),
+    _pose_topic_options,
+    click.option("--calib", type=existing_path, help="Extrinsic YAML (io/calib.py)."),
+)
+#: The configuration of a run.
+_config_options = _options(
+    click.option("--profile", help="Profile name or TOML path (default de_motorway)."),
+    click.option("--config", "config_path", type=existing_path, help="Config TOML."),
+)
+#: Where the per-segment work runs (pipeline/executor.py).
+_executor_options = _options(
+    click.option("--jobs", type=int, help="Worker processes (default: all cores)."),
+    click.option("--scheduler", help="Dask scheduler address tcp://HOST:PORT."),
+    click.option("--dask-workers", type=int, help="Start a local Dask cluster."),
+)
+
+
 @main.command("config")
 @click.option("--dump", is_flag=True, help="Print the resolved config as TOML.")
 @click.option("--config", "config_path", type=existing_path, help="Config TOML to resolve.")
@@ -103,10 +142,7 @@ def config_cmd(
 @click.argument("bags", nargs=-1, required=True, type=click.Path(path_type=Path))
 @click.option("--osm", "osm_path", type=click.Path(path_type=Path), help="OSM map (.osm/.pbf).")
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
-@click.option("--lidar-topic", help="LiDAR topic (default: auto-detect by type).")
-@click.option("--gnss-topic", help="NavSatFix topic (default: auto-detect).")
-@click.option("--imu-topic", help="Imu topic (default: auto-detect).")
-@click.option("--calib", type=click.Path(path_type=Path), help="Extrinsic YAML (io/calib.py).")
+@_bag_options
 def inspect_cmd(
     *,
     bags: tuple[Path, ...],
@@ -245,12 +281,8 @@ def simulate_cmd(
 @click.argument("bags", nargs=-1, required=True, type=existing_path)
 @click.option("--osm", "osm_path", required=True, type=existing_path, help="OSM map (.osm/.pbf).")
 @click.option("--workspace", required=True, type=out_path, help="Workspace folder to build.")
-@click.option("--profile", help="Profile name or TOML path (default de_motorway).")
-@click.option("--config", "config_path", type=existing_path, help="Config TOML.")
-@click.option("--lidar-topic", help="LiDAR topic (default: auto-detect by type).")
-@click.option("--gnss-topic", help="NavSatFix topic (default: auto-detect).")
-@click.option("--imu-topic", help="Imu topic (default: auto-detect).")
-@click.option("--calib", type=existing_path, help="Extrinsic YAML (io/calib.py).")
+@_config_options
+@_bag_options
 @click.option("--force", is_flag=True, help="Rebuild even if the workspace is up to date.")
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
 def segment_cmd(
@@ -337,36 +369,20 @@ class ProgressReporter:
 @click.option("--out", "out", type=out_path, default=Path("segment.png"), show_default=True)
 def segment_plot_cmd(workspace: Path, segment_id: str, out: Path) -> None:
     """Draw the paper's Fig. 4 for one segment (markings, directions, stripes, reference)."""
-    from lidar2xodr.extraction.plot import plot_workspace_segment
+    from lidar2xodr.review.segment_plot import plot_workspace_segment
 
     click.echo(str(plot_workspace_segment(workspace, segment_id, out_path=out)))
 
 
 # @build
-def _executor_options(func: Any) -> Any:
-    for option in reversed(
-        [
-            click.option("--jobs", type=int, help="Worker processes (default: all cores)."),
-            click.option("--scheduler", help="Dask scheduler address tcp://HOST:PORT."),
-            click.option("--dask-workers", type=int, help="Start a local Dask cluster."),
-        ]
-    ):
-        func = option(func)
-    return func
-
-
 @main.command("build")
 @click.argument("bags", nargs=-1, required=True, type=existing_path)
 @click.option("--osm", "osm_path", required=True, type=existing_path, help="OSM map (.osm/.pbf).")
 @click.option("--out", required=True, type=out_path, help="OpenDRIVE file to write.")
 @click.option("--workspace", type=out_path, help="Workspace folder (default: OUT.workspace).")
-@click.option("--profile", help="Profile name or TOML path (default de_motorway).")
-@click.option("--config", "config_path", type=existing_path, help="Config TOML.")
+@_config_options
 @_executor_options
-@click.option("--lidar-topic", help="LiDAR topic (default: auto-detect by type).")
-@click.option("--gnss-topic", help="NavSatFix topic (default: auto-detect).")
-@click.option("--imu-topic", help="Imu topic (default: auto-detect).")
-@click.option("--calib", type=existing_path, help="Extrinsic YAML (io/calib.py).")
+@_bag_options
 @click.option("--scenario", "scenario_out", type=out_path, help="Also write OpenSCENARIO here.")
 @click.option("--objects-topic", help="Object list topic for --scenario (default: auto).")
 @click.option("--min-track-s", default=2.0, show_default=True, help="Shortest track kept.")
@@ -557,8 +573,7 @@ def demo_cmd(out: Path, scenario: str, length_km: float, jobs: int | None) -> No
 @click.option("--out", required=True, type=out_path, help="OpenSCENARIO file to write.")
 @click.option("--objects-topic", help="Object list topic (default: auto-detect by type).")
 @click.option("--min-track-s", default=2.0, show_default=True, help="Shortest track kept (s).")
-@click.option("--gnss-topic", help="NavSatFix topic (default: auto-detect).")
-@click.option("--imu-topic", help="Imu topic (default: auto-detect).")
+@_pose_topic_options
 def scenario_cmd(
     *,
     bags: tuple[Path, ...],
@@ -592,10 +607,18 @@ def scenario_cmd(
 @click.option("--xodr", type=existing_path, help="The exported map (default: export it).")
 def report_cmd(workspace: Path, out: Path, reference: Path | None, xodr: Path | None) -> None:
     """One self-contained HTML page: overview, run table, accuracy, failed/flagged plots."""
+    import tempfile
+
+    from lidar2xodr.pipeline import export_workspace
     from lidar2xodr.review.report import report
     from lidar2xodr.segmentation.workspace import Workspace
 
-    report(Workspace.open(workspace), out, reference=reference, xodr=xodr)
+    store = Workspace.open(workspace)
+    with tempfile.TemporaryDirectory(prefix="lidar2xodr-report-") as tmp:
+        if reference is not None and xodr is None:
+            xodr = Path(tmp) / "map.xodr"
+            export_workspace(store, xodr)
+        report(store, out, reference=reference, xodr=xodr)
     click.echo(f"wrote {out}")
 
 

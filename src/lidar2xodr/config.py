@@ -50,7 +50,6 @@ class Profile(_Frozen):
     name: str
     country: str
     road_classes: list[str]
-    reference_line: str = "left_lane_middle"
     markings: MarkingRules
     lanes: LaneRules
 
@@ -178,15 +177,6 @@ def load_profile(name_or_path: str) -> Profile:
     else:
         raise ConfigError(f"unknown profile {name_or_path!r}; known: {', '.join(profile_names())}")
     return Profile.model_validate(_parse(text, name_or_path))
-
-
-def profile_for_country(country: str) -> Profile:
-    """The shipped profile of a country code (``DE`` -> ``de_motorway``)."""
-    for name in profile_names():
-        profile = load_profile(name)
-        if profile.country == country.upper():
-            return profile
-    raise ConfigError(f"no profile for country {country!r}; give --profile")
 
 
 def load_config(path: Path | None = None, *, profile: str | None = None) -> Config:

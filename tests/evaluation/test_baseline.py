@@ -14,7 +14,6 @@ from lidar2xodr.evaluation.baseline import (
     baseline_segments,
     lane_widths_m,
     left_lane_shift_m,
-    osm_baseline,
 )
 from lidar2xodr.evaluation.metrics import evaluate_maps
 from lidar2xodr.geo import LocalFrame
@@ -23,6 +22,7 @@ from lidar2xodr.io.opendrive import read_opendrive, write_opendrive
 from lidar2xodr.io.osm import read_osm, write_osm
 from lidar2xodr.model import FloatArray, OsmNetwork, OsmWay
 from lidar2xodr.model.opendrive import OpenDrive
+from lidar2xodr.pipeline.baseline import osm_baseline
 
 FRAME = LocalFrame(48.7, 9.1)
 DE = load_profile("de_motorway")

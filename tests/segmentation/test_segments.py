@@ -7,14 +7,13 @@ import re
 import numpy as np
 import pytest
 
-from lidar2xodr.model import PoseSeries
+from lidar2xodr.model import PoseSeries, segment_id
 from lidar2xodr.segmentation.matching import MatchResult
 from lidar2xodr.segmentation.segments import (
     MatchedDrive,
     build_segments,
     find_passes,
     max_road_width_m,
-    segment_id,
 )
 from tests.segmentation import synthetic
 from tests.segmentation.synthetic import FRAME, edge_index

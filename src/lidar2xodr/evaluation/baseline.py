@@ -1,9 +1,10 @@
 """The OSM-only baseline: the map an SD-map converter makes from OpenStreetMap alone (paper IV).
 
 The paper's figures mean little without the map one gets *without* LiDAR. This module makes
-it from the same OSM attributes the method uses and sends it through the same export
-(:func:`lidar2xodr.export.export_map`: stitching, end-weighted paramPoly3 fit, lanes, links,
-junctions), so the only difference to our maps is where the reference line comes from.
+its segment results from the same OSM attributes the method uses;
+:func:`lidar2xodr.pipeline.baseline.osm_baseline` sends them through the same export
+(stitching, end-weighted paramPoly3 fit, lanes, links, junctions), so the only difference to
+our maps is where the reference line comes from.
 
 Recipe, per *run* (directed ways that follow each other through a shared node, carriageway
 and link ways apart, so a way of two nodes is smoothed together with its neighbours and the
@@ -55,7 +56,7 @@ from pathlib import Path
 import numpy as np
 from scipy.interpolate import BSpline, make_lsq_spline
 
-from lidar2xodr.config import ExportConfig, Profile
+from lidar2xodr.config import Profile
 from lidar2xodr.errors import InputError, OsmError
 from lidar2xodr.geo import LocalFrame
 from lidar2xodr.io.countries import LEFT_HAND_TRAFFIC
@@ -67,10 +68,9 @@ from lidar2xodr.model import (
     Segment,
     SegmentResult,
     Transform,
+    segment_id,
     successor_runs,
 )
-from lidar2xodr.model.opendrive import OpenDrive
-from lidar2xodr.segmentation.segments import segment_id
 
 __all__ = [
     "NETCONVERT_ENV",
@@ -79,7 +79,6 @@ __all__ = [
     "lane_widths_m",
     "left_lane_shift_m",
     "netconvert_opendrive",
-    "osm_baseline",
 ]
 
 log = logging.getLogger(__name__)
@@ -100,45 +99,6 @@ class _Run:
 
 
 # --------------------------------------------------------------------------- public API
-def osm_baseline(
-    network: OsmNetwork,
-    *,
-    frame: LocalFrame,
-    profile: Profile,
-    params: ExportConfig,
-    way_ids: Collection[int] | None = None,
-    nodes_per_knot: int = NODES_PER_KNOT,
-    step_m: float = STEP_M,
-) -> OpenDrive:
-    """OpenDRIVE map of the OSM ways ``way_ids`` (default all) from OSM alone (paper IV).
-
-    See the module docstring for the recipe and the lane-offset rule. Raises
-    :class:`~lidar2xodr.errors.OsmError` when a way id is not in ``network`` or no edge is
-    left to convert.
-    """
-    from lidar2xodr.export import export_map
-
-    results, segments = baseline_segments(
-        network,
-        frame=frame,
-        profile=profile,
-        way_ids=way_ids,
-        nodes_per_knot=nodes_per_knot,
-        step_m=step_m,
-    )
-    doc, report = export_map(
-        results, segments, network, frame=frame, profile=profile, params=params
-    )
-    log.info(
-        "OSM baseline of %s: %d roads, %d junctions, %.0f m",
-        network.source or "network",
-        report.roads,
-        report.junctions,
-        report.converted_length_m,
-    )
-    return doc
-
-
 def baseline_segments(
     network: OsmNetwork,
     *,

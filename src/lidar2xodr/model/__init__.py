@@ -281,6 +281,12 @@ class Pass:
     end_ns: int
 
 
+def segment_id(edge: OsmEdge, group: int) -> str:
+    """File-name safe id of the ``group``-th pass group (0 = first) of ``edge``."""
+    base = f"w{edge.way_id}-e{edge.index}-{'f' if edge.forward else 'b'}"
+    return base if group == 0 else f"{base}-p{group}"
+
+
 @dataclass(frozen=True, slots=True)
 class Segment:
     """One OSM edge driven, the unit of work (paper III-B).

@@ -15,7 +15,6 @@ itself is in the steps (:mod:`~lidar2xodr.segmentation`, :mod:`~lidar2xodr.extra
 from __future__ import annotations
 
 import logging
-import os
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import replace
@@ -24,10 +23,11 @@ from pathlib import Path
 from lidar2xodr.config import Config
 from lidar2xodr.errors import InputError, WorkspaceError
 from lidar2xodr.export import ExportReport
-from lidar2xodr.geo import LocalFrame, trajectory_to_map
+from lidar2xodr.geo import trajectory_to_map
 from lidar2xodr.model import SegmentStatus
 from lidar2xodr.pipeline import inputs, stages
 from lidar2xodr.pipeline.executor import FINISHED, Progress, run_segments
+from lidar2xodr.pipeline.scenario import write_drive_scenario
 from lidar2xodr.pipeline.stats import RunStats, run_stats, write_run_stats
 from lidar2xodr.pipeline.tasks import extract_task, neighbour_task
 from lidar2xodr.segmentation.router import BagProgress, SegmentRouter
@@ -255,47 +255,3 @@ def _record_flags(workspace: Workspace, flagged: Mapping[str, tuple[str, ...]]) 
     ]
     if changed:
         workspace.update_manifest(changed)
-
-
-def write_drive_scenario(
-    bags: Sequence[Path],
-    xodr: Path,
-    out: Path,
-    *,
-    objects_topic: str | None = None,
-    min_track_s: float = 2.0,
-    fix_topic: str | None = None,
-    imu_topic: str | None = None,
-) -> int:
-    """OpenSCENARIO of the recorded drive on ``xodr`` (paper IV): ego + tracked objects in
-    the map's own projection; the map referenced relative to ``out``. Returns the number of
-    entities written."""
-    from lidar2xodr.export.scenario import build_scenario
-    from lidar2xodr.io.opendrive import read_opendrive
-    from lidar2xodr.io.openscenario import write_scenario
-    from lidar2xodr.io.rosbag import DriveReader
-
-    header = read_opendrive(xodr).header
-    try:
-        frame = LocalFrame.from_proj_string(header.geo_reference)
-    except ValueError as err:
-        raise InputError(f"{xodr}: geoReference is not a lidar2xodr frame: {err}") from err
-    with DriveReader(
-        list(bags),
-        fix_topic=fix_topic,
-        imu_topic=imu_topic,
-        objects_topic=objects_topic,
-        require_lidar=False,
-    ) as reader:
-        if reader.selection.objects is None:
-            raise InputError(f"{bags[0]}: no object list topic (give --objects-topic)")
-        trajectory = reader.read_trajectory()
-        scenario = build_scenario(
-            trajectory,
-            reader.iter_objects(),
-            frame=frame,
-            xodr_relpath=os.path.relpath(xodr.resolve(), out.resolve().parent),
-            min_track_s=min_track_s,
-        )
-    write_scenario(scenario, out)
-    return len(scenario.tracks)

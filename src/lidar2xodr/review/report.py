@@ -30,7 +30,6 @@ from pyproj.exceptions import CRSError
 from lidar2xodr.errors import InputError, OpenDriveError, SegmentError, WorkspaceError
 from lidar2xodr.files import atomic_write_bytes
 from lidar2xodr.model import FloatArray, SegmentResult, SegmentStatus
-from lidar2xodr.model.opendrive import OpenDrive
 from lidar2xodr.review.html import Table, render_page
 from lidar2xodr.review.overview import overview_png, simple_segment_png
 from lidar2xodr.segmentation.workspace import SegmentRecord, Workspace
@@ -81,14 +80,15 @@ def report(
     """Write the run report of ``workspace`` to ``out`` (HTML, written atomically).
 
     ``xodr``: the exported map, drawn in the overview and evaluated; ``reference``: a reference
-    OpenDRIVE map for the accuracy table (when ``xodr`` is not given the map is exported from
-    the workspace into a temporary file first).
+    OpenDRIVE map for the accuracy table (it needs ``xodr``).
     """
+    if reference is not None and xodr is None:
+        raise InputError(f"{workspace.location}: an accuracy table needs the map (give xodr)")
     records = list(workspace.manifest().values())
     results = _results(workspace, records)
     map_lines = map_lines_m(workspace, xodr) if xodr is not None else []
     tables = [run_table(records, results)]
-    if reference is not None:
+    if reference is not None and xodr is not None:
         tables.append(accuracy_table(workspace, reference=reference, xodr=xodr))
     page = render_page(
         title=f"lidar2xodr run report: {workspace.path.name}",
@@ -155,14 +155,14 @@ def run_table(records: Sequence[SegmentRecord], results: Mapping[str, SegmentRes
     )
 
 
-def accuracy_table(workspace: Workspace, *, reference: Path, xodr: Path | None) -> Table:
+def accuracy_table(workspace: Workspace, *, reference: Path, xodr: Path) -> Table:
     """The figures of :func:`lidar2xodr.evaluation.metrics.evaluate_maps` (paper IV)."""
     from lidar2xodr.evaluation.metrics import evaluate_maps
     from lidar2xodr.io.opendrive import read_opendrive
 
     params = workspace.config.evaluation
     ref_doc = read_opendrive(Path(reference))
-    candidate = read_opendrive(Path(xodr)) if xodr is not None else _exported_map(workspace)
+    candidate = read_opendrive(Path(xodr))
     figures = evaluate_maps(
         candidate,
         ref_doc,
@@ -180,17 +180,6 @@ def _figure_text(value: object) -> str:
     if isinstance(value, float):
         return f"{value:.3f}"
     return str(value)
-
-
-def _exported_map(workspace: Workspace) -> OpenDrive:
-    """The map exported from the workspace's results (a temporary file)."""
-    from lidar2xodr.io.opendrive import read_opendrive
-    from lidar2xodr.pipeline import export_workspace
-
-    with tempfile.TemporaryDirectory(prefix="lidar2xodr-report-") as tmp:
-        path = Path(tmp) / "map.xodr"
-        export_workspace(workspace, path)
-        return read_opendrive(path)
 
 
 def map_lines_m(workspace: Workspace, xodr: Path) -> list[FloatArray]:
@@ -264,12 +253,12 @@ def segment_png(workspace: Workspace, record: SegmentRecord) -> bytes:
     """The segment's diagnostic plot as PNG bytes (PNG "Title" entry names the kind of plot).
 
     This is the paper's Fig. 4 exactly as ``lidar2xodr segment-plot`` draws it
-    (:func:`lidar2xodr.extraction.plot.plot_workspace_segment`: the extraction is rerun for
+    (:func:`lidar2xodr.review.segment_plot.plot_workspace_segment`: the extraction is rerun for
     its intermediate results, the stripes drawn are the stored result's). Only a failed
     segment whose extraction stops before any marking (:class:`SegmentError`, paper III-C)
     gets the marking candidates at the lowest threshold tried and its trajectory instead.
     """
-    from lidar2xodr.extraction.plot import plot_workspace_segment
+    from lidar2xodr.review.segment_plot import plot_workspace_segment
 
     with tempfile.TemporaryDirectory(prefix="lidar2xodr-report-") as tmp:
         try:
@@ -281,7 +270,7 @@ def segment_png(workspace: Workspace, record: SegmentRecord) -> bytes:
                 raise
             log.info("%s: segment %s: no Fig. 4 (%s)", workspace.path, record.id, err)
             return _candidates_png(workspace, record.id, why=str(err))
-        return path.read_bytes()  # its PNG Title: extraction.plot.PLOT_TITLE
+        return path.read_bytes()  # its PNG Title: segment_plot.PLOT_TITLE
 
 
 def _candidates_png(workspace: Workspace, segment_id: str, *, why: str) -> bytes:

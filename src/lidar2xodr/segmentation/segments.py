@@ -20,7 +20,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from lidar2xodr.geo import LocalFrame
-from lidar2xodr.model import OsmEdge, OsmNetwork, Pass, PoseSeries, Segment, Transform
+from lidar2xodr.model import (
+    OsmEdge,
+    OsmNetwork,
+    Pass,
+    PoseSeries,
+    Segment,
+    Transform,
+    segment_id,
+)
 from lidar2xodr.segmentation.matching import MatchResult, edge_coordinates
 
 _NS_PER_H = 3_600_000_000_000
@@ -33,12 +41,6 @@ class MatchedDrive:
     bag: str
     poses: PoseSeries
     match: MatchResult
-
-
-def segment_id(edge: OsmEdge, group: int) -> str:
-    """File-name safe id of the ``group``-th pass group (0 = first) of ``edge``."""
-    base = f"w{edge.way_id}-e{edge.index}-{'f' if edge.forward else 'b'}"
-    return base if group == 0 else f"{base}-p{group}"
 
 
 def max_road_width_m(

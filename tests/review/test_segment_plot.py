@@ -9,9 +9,9 @@ from click.testing import CliRunner
 from lidar2xodr.cli import main
 from lidar2xodr.config import load_config
 from lidar2xodr.extraction import run_extraction
-from lidar2xodr.extraction.plot import plot_segment
 from lidar2xodr.geo import LocalFrame
 from lidar2xodr.model import OsmNetwork
+from lidar2xodr.review.segment_plot import plot_segment
 from tests.extraction.synth import Scenario, make_segment
 
 

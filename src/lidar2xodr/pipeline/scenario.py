@@ -1,0 +1,54 @@
+"""The recorded drive as OpenSCENARIO on its map (paper IV): the second output of a build."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+from lidar2xodr.errors import InputError
+from lidar2xodr.geo import LocalFrame
+
+
+def write_drive_scenario(
+    bags: Sequence[Path],
+    xodr: Path,
+    out: Path,
+    *,
+    objects_topic: str | None = None,
+    min_track_s: float = 2.0,
+    fix_topic: str | None = None,
+    imu_topic: str | None = None,
+) -> int:
+    """OpenSCENARIO of the recorded drive on ``xodr`` (paper IV): ego + tracked objects in
+    the map's own projection; the map referenced relative to ``out``. Returns the number of
+    entities written."""
+    from lidar2xodr.export.scenario import build_scenario
+    from lidar2xodr.io.opendrive import read_opendrive
+    from lidar2xodr.io.openscenario import write_scenario
+    from lidar2xodr.io.rosbag import DriveReader
+
+    header = read_opendrive(xodr).header
+    try:
+        frame = LocalFrame.from_proj_string(header.geo_reference)
+    except ValueError as err:
+        raise InputError(f"{xodr}: geoReference is not a lidar2xodr frame: {err}") from err
+    with DriveReader(
+        list(bags),
+        fix_topic=fix_topic,
+        imu_topic=imu_topic,
+        objects_topic=objects_topic,
+        require_lidar=False,
+    ) as reader:
+        if reader.selection.objects is None:
+            raise InputError(f"{bags[0]}: no object list topic (give --objects-topic)")
+        trajectory = reader.read_trajectory()
+        scenario = build_scenario(
+            trajectory,
+            reader.iter_objects(),
+            frame=frame,
+            xodr_relpath=os.path.relpath(xodr.resolve(), out.resolve().parent),
+            min_track_s=min_track_s,
+        )
+    write_scenario(scenario, out)
+    return len(scenario.tracks)
