@@ -34,3 +34,14 @@ def test_bad_config_names_the_key(tmp_path: Path) -> None:
         load_config(path)
     with pytest.raises(ConfigError, match="unknown profile 'xx'"):
         load_profile("xx")
+
+
+def test_a_retired_setting_with_its_only_value_still_loads_and_another_value_does_not() -> None:
+    from lidar2xodr.config import loads_config
+
+    text = dump_config(load_config()).replace(
+        'country = "DE"', 'country = "DE"\nreference_line = "left_lane_middle"'
+    )
+    assert dump_config(loads_config(text, where="old.toml")) == dump_config(load_config())
+    with pytest.raises(ConfigError, match=r"old.toml: profile.reference_line: Extra inputs"):
+        loads_config(text.replace("left_lane_middle", "right_edge"), where="old.toml")

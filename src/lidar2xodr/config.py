@@ -194,12 +194,25 @@ def loads_config(text: str, *, where: str, profile: str | None = None) -> Config
         data["profile"] = load_profile(data["profile"]).model_dump()
     elif "profile" not in data:
         data["profile"] = load_profile("de_motorway").model_dump()
+    _drop_retired(data)
     try:
         return Config.model_validate(data)
     except ValidationError as err:
         first = err.errors()[0]
         loc = ".".join(str(p) for p in first["loc"])
         raise ConfigError(f"{where}: {loc}: {first['msg']}") from err
+
+
+#: Settings that were never read and are gone; workspaces and configs written before
+#: still carry them with their only value, which is what the method does anyway.
+_RETIRED = {("profile", "reference_line"): "left_lane_middle"}
+
+
+def _drop_retired(data: dict[str, Any]) -> None:
+    for (section, key), value in _RETIRED.items():
+        table = data.get(section)
+        if isinstance(table, dict) and table.get(key) == value:
+            del table[key]
 
 
 def dump_config(config: Config) -> str:

@@ -1,0 +1,61 @@
+"""Same inputs, same map, byte for byte (issues 13 and 18 item 6).
+
+Two simulated drives are built and their maps compared with the SHA-256 recorded when the
+behaviour last changed on purpose: a refactoring that changes one byte of a map fails here.
+The hashes hold for the dependency versions of the day they were recorded; a dependency
+update that moves a float re-records them (``python -m tests.e2e.test_bytes``) and says so in
+its commit.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+from lidar2xodr.config import load_config
+from lidar2xodr.pipeline import build
+from lidar2xodr.simulation.simulate import simulate
+
+#: scenario, length (km), seed -> SHA-256 of the map. Recorded before the layout change of
+#: issue 13 (commit 9ac216f) with jobs=1.
+EXPECTED = {
+    ("worn_busy", 0.5, 21): "93de97d9482242916dbeb98cbe658eadd89e5e8d8e737485bea72850e4f1a1a1",
+    ("ramps", 0.7, 22): "6aa108c0a0f87fe20b07f55acd6d54e41043e3bd6938594f2e6f7373c6017976",
+}
+
+
+def map_sha256(root: Path, scenario: str, length_km: float, seed: int, *, jobs: int) -> str:
+    """Simulate the drive (once) and build its map; the SHA-256 of the map file."""
+    sim = root / f"{scenario}-{seed}"
+    if not (sim / "map.osm").exists():
+        simulate(scenario, sim, length_km=length_km, seed=seed)
+    out = root / f"{scenario}-{seed}-jobs{jobs}.xodr"
+    build(
+        [sim / "drive"],
+        sim / "map.osm",
+        out,
+        workspace=root / f"{scenario}-{seed}-jobs{jobs}.ws",
+        config=load_config(),
+        jobs=jobs,
+        force=True,
+    )
+    return hashlib.sha256(out.read_bytes()).hexdigest()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("scenario", "length_km", "seed"), sorted(EXPECTED))
+def test_the_map_is_byte_identical_to_the_recorded_one(
+    scenario: str, length_km: float, seed: int, tmp_path: Path
+) -> None:
+    sha = map_sha256(tmp_path, scenario, length_km, seed, jobs=1)
+    assert sha == EXPECTED[(scenario, length_km, seed)]
+
+
+if __name__ == "__main__":  # re-record: python -m tests.e2e.test_bytes DIR
+    folder = Path(sys.argv[1])
+    folder.mkdir(parents=True, exist_ok=True)
+    print(json.dumps({f"{k}": map_sha256(folder, *k, jobs=1) for k in sorted(EXPECTED)}, indent=1))
