@@ -133,6 +133,29 @@ def test_result_round_trip_is_exact_and_missing_is_none(tmp_path: Path) -> None:
     assert ws.read_result("w1-e0-f") is None
 
 
+def test_a_second_pass_result_goes_beside_the_first_and_is_read_as_the_latest(
+    tmp_path: Path,
+) -> None:
+    from dataclasses import replace
+
+    ws = make_workspace(tmp_path)
+    first = make_result()
+    second = replace(first, reason="second pass", status=SegmentStatus.DONE)
+    ws.write_result(first)
+    ws.write_result(second, second_pass=True)
+    latest, kept = ws.read_result("w1-e0-f"), ws.read_result("w1-e0-f", first_pass=True)
+    assert latest is not None and kept is not None
+    assert (latest.reason, kept.reason) == ("second pass", first.reason)
+    ws.delete_result("w1-e0-f", second_pass_only=True)  # a failed second pass
+    assert (again := ws.read_result("w1-e0-f")) is not None and again.reason == first.reason
+    ws.write_result(second, second_pass=True)
+    ws.write_result(replace(first, reason="redone"))  # a new first pass replaces both
+    assert (newest := ws.read_result("w1-e0-f")) is not None and newest.reason == "redone"
+    ws.delete_result("w1-e0-f")
+    assert ws.read_result("w1-e0-f") is None
+    assert not list((tmp_path / "results").iterdir())
+
+
 def test_manifest_updates_in_place_and_leaves_no_temporary_files(tmp_path: Path) -> None:
     ws = make_workspace(tmp_path)
     a = SegmentRecord("a", 1, "1:0:f", 200.0, 1, 10, 1000)

@@ -180,6 +180,7 @@ def build(
             scheduler=scheduler,
             dask_workers=dask_workers,
             force=True,
+            second_pass=True,
             progress=progress,
         )
     times["extract"], clock = time.perf_counter() - clock, time.perf_counter()
@@ -196,11 +197,11 @@ def build(
 
 
 def _reconcile(workspace: Workspace) -> list[str]:
-    """The segments :mod:`lidar2xodr.reconcile` sends to the second pass (each segment and
-    result read once: a drive has thousands of segments)."""
+    """The segments :mod:`lidar2xodr.reconcile` sends to the second pass, decided from the
+    first-pass results alone (each segment and result read once: a drive has thousands)."""
     ids = workspace.segment_ids()
     edges = {i: workspace.read_segment(i).edge for i in ids}
-    results = {i: workspace.read_result(i) for i in ids}
+    results = {i: workspace.read_result(i, first_pass=True) for i in ids}
     statuses = {i: r.status for i, r in workspace.manifest().items()}
     return stages.reconcile(statuses, edges, results, config=workspace.config)
 

@@ -174,6 +174,7 @@ def run_segments(
     scheduler: str | None = None,
     dask_workers: int | None = None,
     force: bool = False,
+    second_pass: bool = False,
     progress: Progress | None = None,
 ) -> dict[str, SegmentOutcome]:
     """Run ``task`` on segments (default: all) and record every outcome in the manifest.
@@ -183,7 +184,9 @@ def run_segments(
     Only this (parent) process writes the manifest, once per outcome as it arrives, so a
     run killed at any time resumes where it stopped. Returns the outcomes of the segments
     run (skipped ones are not included). The workspace may live behind an fsspec URL; the
-    tasks get :attr:`Workspace.location` (the folder or the URL) to open it.
+    tasks get :attr:`Workspace.location` (the folder or the URL) to open it. In the
+    ``second_pass`` a failure deletes only the segment's second-pass result: the first-pass
+    results stay untouched while the pass runs (other tasks read them).
     """
     manifest = workspace.manifest()
     wanted = list(manifest) if segment_ids is None else list(segment_ids)
@@ -204,7 +207,7 @@ def run_segments(
     for segment_id, result in executor.run(task, workspace.location, todo):
         outcome = result if isinstance(result, SegmentOutcome) else _failure(segment_id, result)
         if outcome.status is SegmentStatus.FAILED:
-            workspace.delete_result(segment_id)
+            workspace.delete_result(segment_id, second_pass_only=second_pass)
         workspace.update_manifest([_record(manifest[segment_id], outcome)])
         outcomes[segment_id] = outcome
         if progress is not None:

@@ -23,8 +23,12 @@ def extract_task(workspace_path: str, segment_id: str) -> SegmentOutcome:
 
 
 def neighbour_task(workspace_path: str, segment_id: str) -> SegmentOutcome:
-    """Second pass (:mod:`lidar2xodr.reconcile`): extract again with the stored results of
-    the segment's neighbours, whose borders vote for its stripes' border indices."""
+    """Second pass (:mod:`lidar2xodr.reconcile`): extract again with the first-pass results
+    of the segment's neighbours, whose borders vote for its stripes' border indices.
+
+    Only first-pass results are read and the result goes beside the segment's first one, so
+    the outcome does not depend on which other second-pass tasks have finished (STYLE.md 13).
+    """
     return _extract(workspace_path, segment_id, with_neighbours=True)
 
 
@@ -34,7 +38,7 @@ def _extract(workspace_path: str, segment_id: str, *, with_neighbours: bool) -> 
     neighbours = _neighbour_results(workspace, segment_id) if with_neighbours else []
     data = workspace.read_segment_data(segment_id)
     result = stages.extract(data, config=workspace.config, neighbours=neighbours)
-    workspace.write_result(result)
+    workspace.write_result(result, second_pass=with_neighbours)
     flags = (result.reason,) if result.status is SegmentStatus.FLAGGED and result.reason else ()
     return SegmentOutcome(
         result.status, result.reason, time.perf_counter() - start_s, dict(result.quality), flags
@@ -47,5 +51,5 @@ def _neighbour_results(workspace: Workspace, segment_id: str) -> list[SegmentRes
     return [
         result
         for other in neighbours_of(segment_id, ids, edges)
-        if usable(result := workspace.read_result(other))
+        if usable(result := workspace.read_result(other, first_pass=True))
     ]

@@ -22,6 +22,7 @@ Layout::
     DIR/segments/<id>.npz     its poses, extrinsic and reduced points (SegmentData)
     DIR/results/<id>.json     the SegmentResult (scalars, stripes) ...
     DIR/results/<id>.npz      ... and its arrays
+    DIR/results/<id>.second.* the segment's second-pass result, where it has one
 
 Arrays go into uncompressed ``.npz`` archives written with a fixed zip timestamp, so equal
 data gives byte-equal files (``benchmarks/bench_segment.py`` measured the alternatives).
@@ -70,6 +71,8 @@ VERSION = 1
 _ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 #: Bytes a file for a remote store is buffered in memory before spilling to a local temp file.
 _SPOOL_BYTES = 64 * 2**20
+#: Suffix of second-pass result files (segment ids never hold a dot).
+_SECOND_PASS = ".second"
 
 
 @dataclass(frozen=True, slots=True)
@@ -316,24 +319,46 @@ class Workspace:
             ) from err
 
     # ----------------------------------------------------------------------- results
-    def write_result(self, result: SegmentResult) -> None:
-        """The result of one segment (npz first, then the JSON that marks it complete)."""
+    def write_result(self, result: SegmentResult, *, second_pass: bool = False) -> None:
+        """The result of one segment (npz first, then the JSON that marks it complete).
+
+        A second-pass result (:mod:`lidar2xodr.reconcile`) is stored beside the first one,
+        which stays as it was: while the second pass runs, every task reads its neighbours'
+        first-pass results, whatever the other tasks have finished. A first-pass result
+        replaces both (it is the newer one).
+        """
+        if not second_pass:
+            self._delete_result_files(result.segment_id, _SECOND_PASS)
+        stem = _SECOND_PASS if second_pass else ""
         arrays, meta = result_to_files(result)
-        _write_npz(self._at, self._segment_file(result.segment_id, ".npz", "results"), arrays)
-        _write_json(self._at, self._segment_file(result.segment_id, ".json", "results"), meta)
+        _write_npz(self._at, self._result_file(result.segment_id, stem + ".npz"), arrays)
+        _write_json(self._at, self._result_file(result.segment_id, stem + ".json"), meta)
 
-    def read_result(self, segment_id: str) -> SegmentResult | None:
-        """The stored result of a segment, None when it has none."""
-        meta_name = self._segment_file(segment_id, ".json", "results")
-        if not self._at.fs.exists(self._at.file(meta_name)):
-            return None
-        meta = _read_json(self._at, meta_name, what=f"{self._at.shown}: result of {segment_id!r}")
-        arrays = _read_npz(self._at, self._segment_file(segment_id, ".npz", "results"))
-        return result_from_files(arrays, meta)
+    def read_result(self, segment_id: str, *, first_pass: bool = False) -> SegmentResult | None:
+        """The latest stored result of a segment (the second pass's where there is one, or
+        the first pass's with ``first_pass``); None when it has none."""
+        stems = ("",) if first_pass else (_SECOND_PASS, "")
+        for stem in stems:
+            meta_name = self._result_file(segment_id, stem + ".json")
+            if self._at.fs.exists(self._at.file(meta_name)):
+                what = f"{self._at.shown}: result of {segment_id!r}"
+                meta = _read_json(self._at, meta_name, what=what)
+                arrays = _read_npz(self._at, self._result_file(segment_id, stem + ".npz"))
+                return result_from_files(arrays, meta)
+        return None
 
-    def delete_result(self, segment_id: str) -> None:
+    def delete_result(self, segment_id: str, *, second_pass_only: bool = False) -> None:
+        """Delete the segment's results (only the second pass's with ``second_pass_only``)."""
+        self._delete_result_files(segment_id, _SECOND_PASS)
+        if not second_pass_only:
+            self._delete_result_files(segment_id, "")
+
+    def _result_file(self, segment_id: str, suffix: str) -> str:
+        return self._segment_file(segment_id, suffix, "results")
+
+    def _delete_result_files(self, segment_id: str, stem: str) -> None:
         for suffix in (".json", ".npz"):
-            _remove(self._at, self._segment_file(segment_id, suffix, "results"))
+            _remove(self._at, self._result_file(segment_id, stem + suffix))
 
     # ----------------------------------------------------------------------- manifest
     def manifest(self) -> dict[str, SegmentRecord]:
