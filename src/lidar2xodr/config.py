@@ -143,6 +143,26 @@ class ExportConfig(_Frozen):
     fit_residual_window_m: float = 10.0
     min_piece_length_m: float = 5.0
     max_piece_length_m: float = 300.0
+    # Numbers of the export stage that the paper does not give (export/*.py, PlanFitSettings).
+    fit_arc_tolerance_m: float = 1e-3  # beyond the paper: III-H max |arc length(p) - p| per piece
+    fit_arc_margin: float = 0.9  # beyond the paper: III-H share of it allowed at checked points
+    fit_bending_weight: float = 1e-4  # beyond the paper: III-H bending energy weight (data 1/point)
+    fit_max_split_rounds: int = 40  # beyond the paper: III-H max rounds of halving bad pieces
+    fit_max_turn_rad: float = 0.3  # beyond the paper: III-H faster turn in fit_turn_base_m: erratic
+    fit_turn_base_m: float = 2.0  # beyond the paper: III-H distance over which a turn is measured
+    fit_turn_margin_m: float = 3.0  # beyond the paper: III-H points this near erratic turns: out
+    fit_spike_base_m: float = 5.0  # beyond the paper: III-H half chord of the spike test
+    fit_spike_m: float = 1.0  # beyond the paper: III-H points this far off that chord: spikes
+    fit_fill_m: float = 20.0  # beyond the paper: III-H shorter runs between outs go too
+    fit_max_arc_growth: float = 0.1  # beyond the paper: III-H max curve growth of a split round
+    fit_settle_rounds: int = 3  # beyond the paper: III-H fit / arc-length rounds of first fit
+    profile_pull_scale: float = 1e-6  # beyond the paper: III-H row scale of weak pulls in profiles
+    projection_step_m: float = 0.25  # beyond the paper: III-H plan-view step to project points
+    width_sample_step_m: float = 2.0  # beyond the paper: III-H step of default lane width samples
+    bridge_step_m: float = 0.5  # beyond the paper: III-H point spacing of bridged segments
+    end_heading_points: int = 5  # beyond the paper: III-H points of a reference line end heading
+    bounds_step_m: float = 1.0  # beyond the paper: III-H road sample step of the header bounds
+    ramp_open_width_m: float = 0.01  # beyond the paper: III-H narrower lanes at a ramp: faded out
 
 
 class EvaluationConfig(_Frozen):

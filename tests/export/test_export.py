@@ -12,7 +12,7 @@ from lidar2xodr.config import ExportConfig, Profile, load_profile
 from lidar2xodr.errors import ConfigError, SegmentError
 from lidar2xodr.evaluation.asam_qc import run_asam_qc
 from lidar2xodr.evaluation.checks import check_continuity, check_links
-from lidar2xodr.export import ExportReport, export_map
+from lidar2xodr.export import ExportReport, export_map, plan_fit_settings
 from lidar2xodr.export.fit import fit_plan_view
 from lidar2xodr.geometry import eval_cubics, road_xyz, sample_plan_view
 from lidar2xodr.io.opendrive import opendrive_to_bytes, write_opendrive
@@ -210,10 +210,5 @@ def test_unsupported_version_is_refused(profile: Profile) -> None:
 def test_fit_refuses_too_few_points() -> None:
     with pytest.raises(SegmentError, match="3 points"):
         fit_plan_view(
-            np.zeros((3, 2)),
-            weights=np.ones(3),
-            tolerance_m=0.02,
-            residual_window_m=10.0,
-            min_piece_m=5.0,
-            max_piece_m=300.0,
+            np.zeros((3, 2)), weights=np.ones(3), settings=plan_fit_settings(ExportConfig())
         )

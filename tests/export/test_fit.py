@@ -1,25 +1,34 @@
-"""Plan-view and profile fits (paper III-H): C1 joints, p = arc length, tolerance, forced
-knots, end weights, banded solver = dense least squares, work linear in the points."""
+"""Plan-view fit (paper III-H): C1 joints, p = arc length, tolerance, forced knots, end
+weights, erratic stretches bridged, work linear in the points."""
 
 from __future__ import annotations
 
 import itertools
+from dataclasses import replace
 
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from lidar2xodr.export import fit
-from lidar2xodr.export.fit import PlanFit, fit_plan_view, fit_profile
+from lidar2xodr.config import ExportConfig
+from lidar2xodr.export import fit, plan_fit_settings
+from lidar2xodr.export.fit import PlanFit, fit_plan_view
 from lidar2xodr.geometry import paramPoly3_arc_length, sample_geometry, sample_plan_view
 from lidar2xodr.model import FloatArray
 from lidar2xodr.model.opendrive import Arc, Line, ParamPoly3, PlanGeometry, Spiral
 
 from .scenario import long_plan_view
 
-TOL_M = 0.02
-WINDOW_M = 10.0
+SETTINGS = replace(
+    plan_fit_settings(ExportConfig()),
+    tolerance_m=0.02,
+    residual_window_m=10.0,
+    min_piece_m=5.0,
+    max_piece_m=300.0,
+)
+TOL_M = SETTINGS.tolerance_m
+WINDOW_M = SETTINGS.residual_window_m
 
 
 def _road(geoms: tuple[PlanGeometry, ...], step_m: float = 0.5) -> FloatArray:
@@ -34,16 +43,19 @@ def _chain(geoms: tuple[PlanGeometry, ...], noise_m: float = 0.003, seed: int = 
     return xy + np.random.default_rng(seed).normal(0.0, noise_m, xy.shape)
 
 
-def _fit(xy: FloatArray, **kw: object) -> PlanFit:
-    args: dict[str, object] = {
-        "weights": np.ones(len(xy)),
-        "tolerance_m": TOL_M,
-        "residual_window_m": WINDOW_M,
-        "min_piece_m": 5.0,
-        "max_piece_m": 300.0,
-    }
-    args.update(kw)
-    return fit_plan_view(xy, **args)  # type: ignore[arg-type]
+def _fit(
+    xy: FloatArray,
+    *,
+    weights: FloatArray | None = None,
+    forced_index: tuple[int, ...] = (),
+    tolerance_m: float = TOL_M,
+) -> PlanFit:
+    return fit_plan_view(
+        xy,
+        weights=np.ones(len(xy)) if weights is None else weights,
+        forced_index=forced_index,
+        settings=replace(SETTINGS, tolerance_m=tolerance_m),
+    )
 
 
 def _assert_c1_and_arc_length(plan: PlanFit, end_arc_m: float = 1e-3) -> None:
@@ -73,7 +85,7 @@ def _smoothed_lateral(plan: PlanFit, xy: FloatArray) -> FloatArray:
 @pytest.fixture(scope="module")
 def long_fit() -> tuple[FloatArray, PlanFit]:
     xy = _chain(long_plan_view(2000.0))
-    return xy, _fit(xy, forced_index=[1000, 2000])
+    return xy, _fit(xy, forced_index=(1000, 2000))
 
 
 def test_joints_are_c1_and_p_is_the_arc_length(long_fit: tuple[FloatArray, PlanFit]) -> None:
@@ -121,65 +133,8 @@ def test_end_weights_pull_the_curve_to_segment_ends() -> None:
     assert heavy.residual_m[bump] < 0.5 * light.residual_m[bump]
 
 
-def test_banded_solver_matches_dense_least_squares() -> None:
-    rng = np.random.default_rng(3)
-    knots = np.cumsum(rng.uniform(5.0, 40.0, 9)) - 5.0
-    q = np.sort(rng.uniform(knots[0], knots[-1], 400))
-    data = np.stack([np.sin(q / 20), np.cos(q / 30) * 3], axis=1) + rng.normal(0, 0.01, (400, 2))
-    w = rng.uniform(0.5, 100.0, 400)
-    dense = _dense_design(knots, q)
-    bend = _dense_bending(knots) * np.sqrt(fit._BENDING_WEIGHT)
-    design = np.concatenate([dense * np.sqrt(w)[:, None], bend])
-    target = np.concatenate([data * np.sqrt(w)[:, None], np.zeros((len(bend), 2))])
-    expect, *_ = np.linalg.lstsq(design, target)
-    values, slopes = fit._hermite_fit(knots, q, data, w)
-    assert np.abs(values - expect[0::2]).max() < 1e-7
-    assert np.abs(slopes - expect[1::2]).max() < 1e-7
-    # held knots: the rest equals the dense solution of the reduced system
-    held = {0: (values[0] + 0.1, slopes[0]), 8: (values[8], slopes[8] - 0.01)}
-    hv, hs = fit._hermite_fit(knots, q, data, w, fixed=held)
-    fixed_cols = [0, 1, 16, 17]
-    free_cols = [c for c in range(18) if c not in fixed_cols]
-    fixed_x = np.stack([held[0][0], held[0][1], held[8][0], held[8][1]])
-    rhs = np.concatenate(
-        [
-            (data - dense[:, fixed_cols] @ fixed_x) * np.sqrt(w)[:, None],
-            -bend[:, fixed_cols] @ fixed_x,
-        ]
-    )
-    reduced, *_ = np.linalg.lstsq(design[:, free_cols], rhs)
-    assert hv[0].tolist() == held[0][0].tolist() and hs[8].tolist() == held[8][1].tolist()
-    assert np.abs(np.stack([hv, hs], 1).reshape(18, 2)[free_cols] - reduced).max() < 1e-7
-
-
-def _dense_bending(knots: FloatArray) -> FloatArray:
-    """The bending rows of fit._hermite_fit as a dense (R, 2(K+1)) matrix."""
-    start, coef = fit._bending_rows(knots)
-    out = np.zeros((len(start), 2 * len(knots)))
-    for r, (c0, row) in enumerate(zip(start, coef, strict=True)):
-        out[r, c0 : c0 + 4] = row
-    return out
-
-
-def test_bending_rows_give_the_integral_of_the_squared_second_derivative() -> None:
-    # x = q^3 on [0, 2] (one piece) and on [0, 0.5, 2] (two): x'' = 6q, integral 96
-    for knots in (np.array([0.0, 2.0]), np.array([0.0, 0.5, 2.0])):
-        x = np.stack([knots**3, 3 * knots**2], axis=1).ravel()  # (value, slope) per knot
-        assert float(((_dense_bending(knots) @ x) ** 2).sum()) == pytest.approx(96.0)
-
-
-def test_pieces_without_points_stay_determined() -> None:
-    # a 60 m hole in the data spanning several knots: the fit is the stiff continuation
-    knots = np.arange(0.0, 201.0, 10.0)
-    q = np.concatenate([np.arange(0.0, 70.0, 0.5), np.arange(130.0, 200.01, 0.5)])
-    data = np.stack([q, 0.001 * q**2], axis=1)
-    values, _ = fit._hermite_fit(knots, q, data, np.ones(len(q)))
-    assert np.all(np.isfinite(values))
-    assert np.abs(values[:, 1] - 0.001 * knots**2).max() < 0.05
-
-
 def test_an_erratic_stretch_does_not_derail_the_fit(caplog: pytest.LogCaptureFixture) -> None:
-    caplog.set_level("INFO", logger="lidar2xodr.export.fit")
+    caplog.set_level("INFO", logger="lidar2xodr.export")
     # 70 m of a segment result zig-zagging by +-2.5 m (and out of order by +-2 m along the
     # road) inside a straight 1 km road: the fit used to loop through it until the arc
     # length re-parametrisation diverged (LinAlgError on the degraded-GNSS drive)
@@ -199,45 +154,12 @@ def test_an_erratic_stretch_does_not_derail_the_fit(caplog: pytest.LogCaptureFix
     assert "turning faster than a road" in caplog.text
 
 
-def _dense_design(knots: FloatArray, q: FloatArray) -> FloatArray:
-    """(N, 2(K+1)) Hermite design, columns (value_0, slope_0, value_1, ...)."""
-    k, h, t = fit._locate(knots, q)
-    rows = np.arange(len(q))
-    out = np.zeros((len(q), 2 * len(knots)))
-    out[rows, 2 * k] = 2 * t**3 - 3 * t**2 + 1
-    out[rows, 2 * k + 1] = (t**3 - 2 * t**2 + t) * h
-    out[rows, 2 * k + 2] = -2 * t**3 + 3 * t**2
-    out[rows, 2 * k + 3] = (t**3 - t**2) * h
-    return out
-
-
-def test_profile_fit_is_c1_and_follows_the_data() -> None:
-    s = np.linspace(0.0, 600.0, 1201)
-    z = 500.0 + 0.02 * s - 1e-5 * s**2
-    records = fit_profile(s, z, knots_s_m=[0.0, 100.0, 250.0, 600.0])
-    assert [r.s_m for r in records] == [0.0, 100.0, 250.0]
-    from lidar2xodr.geometry import eval_cubics
-
-    assert np.abs(eval_cubics(records, s) - z).max() < 1e-6
-    for a, b in itertools.pairwise(records):
-        d = b.s_m - a.s_m
-        assert a.a + a.b * d + a.c * d**2 + a.d * d**3 == pytest.approx(b.a, abs=1e-9)
-        assert a.b + 2 * a.c * d + 3 * a.d * d**2 == pytest.approx(b.b, abs=1e-9)
-    # an interval without data follows its neighbours; scale fits tan(phi) from t * tan(phi)
-    keep = (s < 300.0) | (s > 400.0)
-    t = np.where(np.arange(len(s)) % 2 == 0, 5.0, -5.0)
-    roll = fit_profile(
-        s[keep], 0.015 * t[keep], knots_s_m=[0.0, 300.0, 400.0, 600.0], scale=t[keep]
-    )
-    assert np.abs(eval_cubics(roll, s) - 0.015).max() < 1e-6
-
-
 def test_work_grows_linearly_with_the_points(monkeypatch: pytest.MonkeyPatch) -> None:
     """Points handled by the fits and projections (no clock), 1 km vs 4 km: the local work
     (merge windows) grows ~4x, and the passes over the whole chain are bounded (split rounds
     by the depth log2(max/min piece)), where refitting the chain per merge trial grew N^2."""
     calls: list[tuple[int, int]] = []  # (points, points of the chain)
-    original_fit, original_project = fit._hermite_fit, fit._project
+    original_fit, original_project = fit.hermite_fit, fit.project
     chain_points = {"n": 0}
 
     def counting_fit(knots: FloatArray, q: FloatArray, *args: object, **kw: object) -> object:
@@ -248,8 +170,8 @@ def test_work_grows_linearly_with_the_points(monkeypatch: pytest.MonkeyPatch) ->
         calls.append((len(xy), chain_points["n"]))
         return original_project(spline, xy, q0)  # type: ignore[arg-type]
 
-    monkeypatch.setattr(fit, "_hermite_fit", counting_fit)
-    monkeypatch.setattr(fit, "_project", counting_project)
+    monkeypatch.setattr(fit, "hermite_fit", counting_fit)
+    monkeypatch.setattr(fit, "project", counting_project)
     local, passes = [], []
     for length_m in (1000.0, 4000.0):
         xy = _chain(long_plan_view(length_m))
@@ -259,7 +181,7 @@ def test_work_grows_linearly_with_the_points(monkeypatch: pytest.MonkeyPatch) ->
         local.append(sum(n for n, total in calls if n < total))
         passes.append(sum(1 for n, total in calls if n == total))
     assert 3.5 * local[0] < local[1] < 5.0 * local[0]
-    assert max(passes) <= 2 * 3 * (np.log2(300.0 / 5.0) + 3)
+    assert max(passes) <= 2 * 3 * (np.log2(SETTINGS.max_piece_m / SETTINGS.min_piece_m) + 3)
 
 
 @settings(

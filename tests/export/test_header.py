@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 from lxml import etree
 
+from lidar2xodr.config import ExportConfig
 from lidar2xodr.errors import OpenDriveError
 from lidar2xodr.evaluation.asam_qc import run_asam_qc
 from lidar2xodr.export.header import make_header
@@ -17,6 +18,8 @@ from lidar2xodr.io.opendrive import opendrive_to_bytes, read_opendrive, write_op
 from lidar2xodr.model.opendrive import Header, Lane, LaneSection, Line, OpenDrive, Road
 
 from .scenario import FRAME
+
+STEP_M = ExportConfig().bounds_step_m
 
 QUALITY = {
     "dataQuality.error.xyAbsolute": "0.050",
@@ -29,7 +32,9 @@ QUALITY = {
 def _doc(user_data: dict[str, str]) -> OpenDrive:
     section = LaneSection(0.0, Lane(0, "none"), (Lane(-1, "driving"),))
     road = Road("1", 100.0, (Line(0.0, 0.0, 0.0, 0.0, 100.0),), (section,))
-    header = make_header([road], frame=FRAME, date="2024-01-01T00:00:00", rev_minor=7)
+    header = make_header(
+        [road], frame=FRAME, date="2024-01-01T00:00:00", rev_minor=7, bounds_step_m=STEP_M
+    )
     return OpenDrive(replace(header, user_data=user_data), (road,))
 
 
@@ -52,9 +57,14 @@ def test_data_quality_is_a_header_element_and_reads_back(tmp_path: Path) -> None
 def test_make_header_puts_the_accuracy_into_all_four_keys() -> None:
     section = LaneSection(0.0, Lane(0, "none"), (Lane(-1, "driving"),))
     road = Road("1", 10.0, (Line(0.0, 0.0, 0.0, 0.0, 10.0),), (section,))
-    header = make_header([road], frame=FRAME, date="d", rev_minor=7, accuracy_m=0.0456)
+    header = make_header(
+        [road], frame=FRAME, date="d", rev_minor=7, bounds_step_m=STEP_M, accuracy_m=0.0456
+    )
     assert header.user_data == dict.fromkeys(QUALITY, "0.046")
-    assert make_header([road], frame=FRAME, date="d", rev_minor=7).user_data == {}
+    assert (
+        make_header([road], frame=FRAME, date="d", rev_minor=7, bounds_step_m=STEP_M).user_data
+        == {}
+    )
 
 
 def test_partial_data_quality_stays_user_data() -> None:

@@ -7,11 +7,16 @@ The recipe (:func:`export_map`):
    offsets above the threshold;
 2. find exits / entries of each chain (:mod:`.junctions`) and cut the chain into roads: one
    per OSM way, plus the junction's main connecting road at each ramp node;
-3. fit the chain's plan view (:mod:`.fit`): paramPoly3 pieces, end-weighted, C1 at every
-   joint and across linked roads, piece length by tolerance; elevation and superelevation
-   cubics per segment;
+3. fit the chain's plan view (:mod:`.fit` on the splines of :mod:`.hermite`, erratic
+   stretches bridged by :mod:`.erratic`): paramPoly3 pieces, end-weighted, C1 at every joint
+   and across linked roads, piece length by tolerance; elevation and superelevation cubics
+   per segment (:mod:`.profile`);
 4. lanes (:mod:`.roads`): laneOffset, widths, marks, sections, links;
 5. ramps as junctions with spiral placeholder roads; header (:mod:`.header`).
+
+Every number comes from ``ExportConfig`` (``params``), threaded down as keyword arguments;
+the plan-view fit takes its many as one :class:`~.fit.PlanFitSettings`
+(:func:`plan_fit_settings`).
 """
 
 from __future__ import annotations
@@ -25,14 +30,7 @@ import numpy as np
 
 from lidar2xodr.config import ExportConfig, Profile
 from lidar2xodr.errors import ConfigError
-from lidar2xodr.export.fit import (
-    PlanFit,
-    clip_cubics,
-    compact_cubics,
-    fit_plan_view,
-    fit_profile,
-    project_to_plan,
-)
+from lidar2xodr.export.fit import PlanFit, PlanFitSettings, fit_plan_view
 from lidar2xodr.export.header import make_header
 from lidar2xodr.export.junctions import (
     RampGeometry,
@@ -42,6 +40,7 @@ from lidar2xodr.export.junctions import (
     numbered,
     ramp_roads,
 )
+from lidar2xodr.export.profile import clip_cubics, compact_cubics, fit_profile, project_to_plan
 from lidar2xodr.export.roads import ChainLayout, chain_layout, lane_sections_for, link_lane_ends
 from lidar2xodr.export.stitch import Chain, stitch_segments
 from lidar2xodr.geo import LocalFrame
@@ -49,7 +48,7 @@ from lidar2xodr.geometry import eval_cubics
 from lidar2xodr.model import FloatArray, OsmNetwork, Segment, SegmentResult
 from lidar2xodr.model.opendrive import Cubic, Junction, OpenDrive, Road, RoadLink
 
-__all__ = ["ExportReport", "export_map"]
+__all__ = ["ExportReport", "export_map", "plan_fit_settings"]
 
 log = logging.getLogger(__name__)
 
@@ -122,15 +121,20 @@ def export_map(
         frame=frame,
         lane_width_m=profile.lanes.lane_width_m,
         flag_lateral_offset_m=params.flag_lateral_offset_m,
+        bridge_step_m=params.bridge_step_m,
+        end_heading_points=params.end_heading_points,
         failed=failed,
     )
+    fit = plan_fit_settings(params)
     driven_ways = {s.edge.way_id for s in segments}
     ids = _Ids()
     roads: list[Road] = []
     junctions: list[Junction] = []
     residuals: list[FloatArray] = [np.zeros(0)]
     for chain in stitched.chains:
-        out = _export_chain(chain, network, driven_ways, profile=profile, params=params, ids=ids)
+        out = _export_chain(
+            chain, network, driven_ways, profile=profile, params=params, fit=fit, ids=ids
+        )
         roads.extend(out.roads)
         junctions.extend(out.junctions)
         residuals.append(out.residual_m)
@@ -139,6 +143,7 @@ def export_map(
         frame=frame,
         date=params.date,
         rev_minor=_REV_MINOR[params.odr_version],
+        bounds_step_m=params.bounds_step_m,
         accuracy_m=accuracy_m,
     )
     residual = np.concatenate(residuals)
@@ -154,6 +159,28 @@ def export_map(
         fit_residual_rms_m=float(np.sqrt(np.mean(residual**2))) if residual.size else 0.0,
     )
     return OpenDrive(header, tuple(roads), tuple(junctions)), report
+
+
+def plan_fit_settings(params: ExportConfig) -> PlanFitSettings:
+    """The settings of the plan-view fit (paper III-H) from the export config."""
+    return PlanFitSettings(
+        tolerance_m=params.fit_tolerance_m,
+        residual_window_m=params.fit_residual_window_m,
+        min_piece_m=params.min_piece_length_m,
+        max_piece_m=params.max_piece_length_m,
+        arc_tolerance_m=params.fit_arc_tolerance_m,
+        arc_margin=params.fit_arc_margin,
+        bending_weight=params.fit_bending_weight,
+        settle_rounds=params.fit_settle_rounds,
+        max_split_rounds=params.fit_max_split_rounds,
+        max_arc_growth=params.fit_max_arc_growth,
+        max_turn_rad=params.fit_max_turn_rad,
+        turn_base_m=params.fit_turn_base_m,
+        turn_margin_m=params.fit_turn_margin_m,
+        spike_base_m=params.fit_spike_base_m,
+        spike_m=params.fit_spike_m,
+        fill_m=params.fit_fill_m,
+    )
 
 
 # --------------------------------------------------------------------------- one chain
@@ -206,28 +233,33 @@ def _export_chain(
     *,
     profile: Profile,
     params: ExportConfig,
+    fit: PlanFitSettings,
     ids: _Ids,
 ) -> _ChainOut:
     points, weights, bounds = _chain_points(chain, params.end_weight)
     sites = find_ramps(chain, network, driven_ways)
     cuts, junction_starts = _cuts(chain, points, bounds, sites, params.junction_length_m)
-    plan = fit_plan_view(
-        points,
-        weights=weights,
-        forced_index=cuts,
-        tolerance_m=params.fit_tolerance_m,
-        residual_window_m=params.fit_residual_window_m,
-        min_piece_m=params.min_piece_length_m,
-        max_piece_m=params.max_piece_length_m,
-    )
+    plan = fit_plan_view(points, weights=weights, forced_index=cuts, settings=fit)
     cut_s = dict(zip([0, *cuts, len(points) - 1], plan.forced_s_m.tolist(), strict=True))
     piece_s = np.array([cut_s.get(b, float(plan.point_s_m[b])) for b in bounds])
     piece_s[0], piece_s[-1] = 0.0, plan.length_m
     knots = _profile_knots(np.concatenate([piece_s, plan.forced_s_m]), params.max_piece_length_m)
-    elevation = compact_cubics(fit_profile(plan.point_s_m, points[:, 2], knots_s_m=knots))
-    superelevation = _superelevation(chain, plan, elevation, knots)
+    pull = params.profile_pull_scale
+    elevation = compact_cubics(
+        fit_profile(plan.point_s_m, points[:, 2], knots_s_m=knots, pull_scale=pull)
+    )
+    superelevation = _superelevation(
+        chain, plan, elevation, knots, step_m=params.projection_step_m, pull_scale=pull
+    )
     layout = chain_layout(
-        chain, plan, piece_s, profile=profile, taper_length_m=params.taper_length_m
+        chain,
+        plan,
+        piece_s,
+        profile=profile,
+        taper_length_m=params.taper_length_m,
+        projection_step_m=params.projection_step_m,
+        width_step_m=params.width_sample_step_m,
+        pull_scale=pull,
     )
     spans = _spans(cuts, junction_starts, cut_s, bounds)
     roads = [
@@ -258,13 +290,20 @@ def _profile_knots(s_m: FloatArray, max_spacing_m: float) -> FloatArray:
 
 
 def _superelevation(
-    chain: Chain, plan: PlanFit, elevation: tuple[Cubic, ...], knots: FloatArray
+    chain: Chain,
+    plan: PlanFit,
+    elevation: tuple[Cubic, ...],
+    knots: FloatArray,
+    *,
+    step_m: float,
+    pull_scale: float,
 ) -> tuple[Cubic, ...]:
-    """Roll angle per segment from the lane borders' heights across the road.
+    """Roll angle per segment from the lane borders' heights across the road (paper III-H).
 
     Each border point at (s, t) with height z gives t * tan(phi(s)) = z - elevation(s)
     (geometry.road_xyz: positive phi lifts the left side); least squares for tan(phi),
-    stored as phi (roads are flat enough that tan(phi) = phi to 1e-5 rad).
+    stored as phi (roads are flat enough that tan(phi) = phi to 1e-5 rad). ``step_m``: of
+    :func:`.profile.project_to_plan`; ``pull_scale``: of :func:`.profile.fit_profile`.
     """
     pts = [
         np.asarray(b, dtype=np.float64)
@@ -276,12 +315,12 @@ def _superelevation(
     if not pts:
         return ()
     border = np.vstack(pts)
-    s, t = project_to_plan(plan.geometries, plan.length_m, border)
+    s, t = project_to_plan(plan.geometries, plan.length_m, border, step_m=step_m)
     dz = border[:, 2] - eval_cubics(elevation, s)
     keep = np.abs(t) > 0.5
     if keep.sum() < 4:
         return ()
-    records = fit_profile(s[keep], dz[keep], knots_s_m=knots, scale=t[keep])
+    records = fit_profile(s[keep], dz[keep], knots_s_m=knots, pull_scale=pull_scale, scale=t[keep])
     return compact_cubics([Cubic(r.s_m, float(np.arctan(r.a)), r.b, r.c, r.d) for r in records])
 
 
@@ -361,6 +400,7 @@ def _junctions(
         params.ramp_tail_length_m,
         profile.lanes.link_lane_width_m,
         profile.markings.edge_width_m,
+        params.ramp_open_width_m,
     )
     for k, span in enumerate(spans):
         if span.site is None or k == 0 or k + 1 >= len(out):

@@ -19,11 +19,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from lidar2xodr.export.fit import sample_sorted
+from lidar2xodr.export.profile import sample_sorted
 from lidar2xodr.geo import LocalFrame
 from lidar2xodr.model.opendrive import Header, Road
-
-_BOUNDS_STEP_M = 1.0
 
 
 def make_header(
@@ -32,11 +30,13 @@ def make_header(
     frame: LocalFrame,
     date: str,
     rev_minor: int,
+    bounds_step_m: float,
     name: str = "",
     accuracy_m: float | None = None,
 ) -> Header:
-    """Header for a map of ``roads`` in ``frame``; bounds rounded to the millimetre."""
-    north, south, east, west = _bounds(roads)
+    """Header for a map of ``roads`` in ``frame`` (paper III-H); bounds rounded to the
+    millimetre from the reference lines sampled every ``bounds_step_m``."""
+    north, south, east, west = _bounds(roads, bounds_step_m)
     user_data: dict[str, str] = {}
     if accuracy_m is not None:
         user_data = {
@@ -59,12 +59,12 @@ def make_header(
     )
 
 
-def _bounds(roads: Sequence[Road]) -> tuple[float, float, float, float]:
+def _bounds(roads: Sequence[Road], step_m: float) -> tuple[float, float, float, float]:
     xs: list[np.ndarray] = []
     ys: list[np.ndarray] = []
     for road in roads:
         ends = [g.s_m + g.length_m for g in road.plan_view]
-        count = max(int(np.ceil(road.length_m / _BOUNDS_STEP_M)), 1) + 1
+        count = max(int(np.ceil(road.length_m / step_m)), 1) + 1
         s = np.unique(np.concatenate([np.linspace(0.0, road.length_m, count), ends]))
         x, y, _ = sample_sorted(road.plan_view, s)
         xs.append(x)

@@ -56,8 +56,6 @@ from lidar2xodr.model.opendrive import (
 
 RampKind = Literal["exit", "entry"]
 
-_OPEN_WIDTH_M = 0.01  # a lane narrower than this at the contact is faded out
-
 
 @dataclass(frozen=True, slots=True)
 class RampSite:
@@ -71,11 +69,15 @@ class RampSite:
 
 @dataclass(frozen=True, slots=True)
 class RampGeometry:
+    """Sizes of a placeholder ramp (``ExportConfig`` ramp_* and the profile's link lane and
+    edge mark widths); ``open_width_m``: a contact lane narrower than this is faded out."""
+
     radius_m: float
     length_m: float
     tail_length_m: float
     lane_width_m: float
     edge_width_m: float
+    open_width_m: float
 
 
 def find_ramps(chain: Chain, network: OsmNetwork, driven_ways: set[int]) -> list[RampSite]:
@@ -116,10 +118,10 @@ def _lanes(network: OsmNetwork, ways: list[int] | None) -> int:
     return int(text) if text.isdigit() and int(text) > 0 else 1
 
 
-def _rightmost(section: LaneSection, widths_m: Mapping[int, float]) -> Lane:
-    """The rightmost driving lane that is open (width > 0) at the contact."""
+def _rightmost(section: LaneSection, widths_m: Mapping[int, float], open_width_m: float) -> Lane:
+    """The rightmost driving lane that is open (width > ``open_width_m``) at the contact."""
     driving = [ln for ln in section.right if ln.type == "driving"]
-    open_lanes = [ln for ln in driving if widths_m.get(ln.id, 0.0) > _OPEN_WIDTH_M]
+    open_lanes = [ln for ln in driving if widths_m.get(ln.id, 0.0) > open_width_m]
     return min(open_lanes or driving, key=lambda ln: ln.id)
 
 
@@ -134,7 +136,7 @@ class _Branch:
     width_m: float
 
 
-def _branch(contact: Road, at_end: bool) -> _Branch:
+def _branch(contact: Road, at_end: bool, open_width_m: float) -> _Branch:
     """The ramp's contact pose on ``contact`` (module docstring: lane continuity)."""
     s = np.array([contact.length_m if at_end else 0.0])
     section = contact.lane_sections[-1] if at_end else contact.lane_sections[0]
@@ -144,7 +146,7 @@ def _branch(contact: Road, at_end: bool) -> _Branch:
         for ln in section.right
         if ln.id + 1 in borders
     }
-    lane = _rightmost(section, widths)
+    lane = _rightmost(section, widths, open_width_m)
     t_inner = float(borders[lane.id + 1][0])
     xyz = road_xyz(contact, s, np.array([t_inner]))[0]
     hdg = float(sample_plan_view(contact.plan_view, s)[2][0])
@@ -167,7 +169,7 @@ def ramp_roads(
     the inner border of its rightmost open driving lane (module docstring).
     """
     at_start = site.kind == "exit"
-    branch = _branch(contact, at_end=at_start)
+    branch = _branch(contact, at_end=at_start, open_width_m=geometry.open_width_m)
     lane = branch.lane
     x, y, z = (float(v) for v in branch.xyz)
     hdg = branch.hdg_rad

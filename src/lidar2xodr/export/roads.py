@@ -23,12 +23,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from lidar2xodr.config import Profile
-from lidar2xodr.export.fit import PlanFit, clip_cubics, compact_cubics, fit_profile, project_to_plan
+from lidar2xodr.export.fit import PlanFit
+from lidar2xodr.export.profile import clip_cubics, compact_cubics, fit_profile, project_to_plan
 from lidar2xodr.export.stitch import Chain, Piece
 from lidar2xodr.model import FloatArray
 from lidar2xodr.model.opendrive import Cubic, Lane, LaneSection, RoadMark
-
-_SAMPLE_STEP_M = 2.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -66,13 +65,28 @@ def chain_layout(
     *,
     profile: Profile,
     taper_length_m: float,
+    projection_step_m: float,
+    width_step_m: float,
+    pull_scale: float,
 ) -> ChainLayout:
-    """Lane sections of a chain over chain s. ``piece_s_m``: (P+1,) piece boundaries."""
-    borders = _border_offsets(chain, plan, piece_s_m)
+    """Lane sections of a chain over chain s (paper III-H). ``piece_s_m``: (P+1,) piece
+    boundaries. ``projection_step_m``: of :func:`.profile.project_to_plan` (border points);
+    ``width_step_m``: sample step of widths without measured borders; ``pull_scale``: of
+    :func:`.profile.fit_profile`."""
+    borders = _border_offsets(chain, plan, piece_s_m, step_m=projection_step_m)
     offset = _lane_offset(borders, profile)
     counts = [_lane_count(p) for p in chain.pieces]
     widths = {
-        i: _lane_widths(chain, borders, piece_s_m, i, offset_m=offset, profile=profile)
+        i: _lane_widths(
+            chain,
+            borders,
+            piece_s_m,
+            i,
+            offset_m=offset,
+            profile=profile,
+            step_m=width_step_m,
+            pull_scale=pull_scale,
+        )
         for i in range(1, max(counts) + 1)
     }
     groups = _groups(chain, counts)
@@ -121,12 +135,12 @@ def _groups(chain: Chain, counts: Sequence[int]) -> list[tuple[int, int]]:
 
 
 def _border_offsets(
-    chain: Chain, plan: PlanFit, piece_s_m: FloatArray
+    chain: Chain, plan: PlanFit, piece_s_m: FloatArray, *, step_m: float
 ) -> dict[int, list[tuple[FloatArray, FloatArray]]]:
     """Border index -> list of (s, t) arrays of measured border points, per piece order.
 
     All border points of the chain are projected in one call (one dense sampling of the
-    plan view), so the cost is linear in the chain length.
+    plan view every ``step_m``), so the cost is linear in the chain length.
     """
     keys: list[tuple[int, int]] = []
     parts: list[FloatArray] = []
@@ -140,7 +154,7 @@ def _border_offsets(
     out: dict[int, list[tuple[FloatArray, FloatArray]]] = {}
     if not parts:
         return out
-    s_all, t_all = project_to_plan(plan.geometries, plan.length_m, np.vstack(parts))
+    s_all, t_all = project_to_plan(plan.geometries, plan.length_m, np.vstack(parts), step_m=step_m)
     stops = np.cumsum([len(p) for p in parts])
     for (k, index), stop, part in zip(keys, stops, parts, strict=True):
         s, t = s_all[stop - len(part) : stop], t_all[stop - len(part) : stop]
@@ -167,8 +181,11 @@ def _lane_widths(
     *,
     offset_m: float,
     profile: Profile,
+    step_m: float,
+    pull_scale: float,
 ) -> tuple[Cubic, ...]:
-    """C1 cubic records (chain s) of the width of lane ``lane`` (1 = leftmost)."""
+    """C1 cubic records (chain s) of the width of lane ``lane`` (1 = leftmost); a piece
+    without measured widths is sampled every ``step_m`` at its default width."""
     s_all: list[FloatArray] = []
     w_all: list[FloatArray] = []
     measured = _measured_width(borders, lane, offset_m)
@@ -184,12 +201,12 @@ def _lane_widths(
         if piece.result is not None and len(piece.result.lane_widths_m) >= lane:
             value = float(piece.result.lane_widths_m[lane - 1])
             width = value if np.isfinite(value) else width
-        grid = np.linspace(a, b, max(int((b - a) / _SAMPLE_STEP_M), 2) + 1)
+        grid = np.linspace(a, b, max(int((b - a) / step_m), 2) + 1)
         s_all.append(grid)
         w_all.append(np.full_like(grid, width))
     s = np.concatenate(s_all)
     w = np.concatenate(w_all)
-    return compact_cubics(fit_profile(s, w, knots_s_m=piece_s_m))
+    return compact_cubics(fit_profile(s, w, knots_s_m=piece_s_m, pull_scale=pull_scale))
 
 
 def _measured_width(

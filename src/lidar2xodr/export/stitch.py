@@ -42,9 +42,7 @@ from lidar2xodr.model import (
 
 log = logging.getLogger(__name__)
 
-_BRIDGE_STEP_M = 0.5
-_HEADING_SPAN = 5  # points used for the end heading of a reference line
-_MIN_POINTS = 2
+_MIN_POINTS = 2  # a line needs two points to have a direction (structural, not tuning)
 
 
 @dataclass(frozen=True, slots=True)
@@ -95,9 +93,15 @@ def stitch_segments(
     frame: LocalFrame,
     lane_width_m: float,
     flag_lateral_offset_m: float,
+    bridge_step_m: float,
+    end_heading_points: int,
     failed: Sequence[str] = (),
 ) -> Stitched:
-    """Sort, chain, bridge and join the segments' reference lines (paper III-H)."""
+    """Sort, chain, bridge and join the segments' reference lines (paper III-H).
+
+    ``bridge_step_m``: point spacing of bridges; ``end_heading_points``: points over which
+    the heading at a line's end is taken (bridges, successor append, lateral offset).
+    """
     del network  # order comes from the edges' own way/index/node ids
     by_id = {r.segment_id: r for r in results if _usable(r)}
     failed_ids = sorted({s.id for s in segments if s.id not in by_id} | set(failed))
@@ -116,6 +120,8 @@ def stitch_segments(
                 frame,
                 lane_width_m=lane_width_m,
                 flag_m=flag_lateral_offset_m,
+                bridge_step_m=bridge_step_m,
+                heading_points=end_heading_points,
                 flags=flags,
             )
         )
@@ -180,13 +186,23 @@ def _stitch_run(
     *,
     lane_width_m: float,
     flag_m: float,
+    bridge_step_m: float,
+    heading_points: int,
     flags: dict[str, list[str]],
 ) -> Chain:
     lines: list[FloatArray | None] = [
         np.asarray(by_id[s.id].reference_m, dtype=np.float64) if s.id in by_id else None
         for s in run
     ]
-    lines = _fill_bridges(run, lines, frame, lane_width_m, flags)
+    lines = _fill_bridges(
+        run,
+        lines,
+        frame,
+        lane_width_m,
+        flags,
+        step_m=bridge_step_m,
+        heading_points=heading_points,
+    )
     pieces: list[Piece] = []
     for k, seg in enumerate(run):
         line = lines[k]
@@ -194,8 +210,8 @@ def _stitch_run(
         if k + 1 < len(run):
             nxt = lines[k + 1]
             assert nxt is not None
-            line = _append_successor(line, nxt[0])
-            offset = _lateral_offset(lines[k], nxt[0])  # type: ignore[arg-type]
+            line = _append_successor(line, nxt[0], heading_points)
+            offset = _lateral_offset(lines[k], nxt[0], heading_points)  # type: ignore[arg-type]
             if abs(offset) > flag_m:
                 reason = f"lateral offset {offset:+.2f} m to the next segment {run[k + 1].id}"
                 flags[seg.id].append(reason)
@@ -207,23 +223,23 @@ def _stitch_run(
     return Chain(tuple(pieces))
 
 
-def _end_heading(line: FloatArray, at_end: bool) -> FloatArray:
-    """Unit direction (2,) at the start or end of a line, over a few points."""
-    span = min(_HEADING_SPAN, len(line) - 1)
+def _end_heading(line: FloatArray, at_end: bool, points: int) -> FloatArray:
+    """Unit direction (2,) at the start or end of a line, over ``points`` points."""
+    span = min(points, len(line) - 1)
     d = line[-1, :2] - line[-1 - span, :2] if at_end else line[span, :2] - line[0, :2]
     return np.asarray(d / max(float(np.hypot(*d)), 1e-12))
 
 
-def _lateral_offset(line: FloatArray, point: FloatArray) -> float:
+def _lateral_offset(line: FloatArray, point: FloatArray, heading_points: int) -> float:
     """Signed distance (left positive) of ``point`` from the end tangent of ``line``."""
-    unit = _end_heading(line, at_end=True)
+    unit = _end_heading(line, at_end=True, points=heading_points)
     diff = point[:2] - line[-1, :2]
     return float(unit[0] * diff[1] - unit[1] * diff[0])
 
 
-def _append_successor(line: FloatArray, first_next: FloatArray) -> FloatArray:
+def _append_successor(line: FloatArray, first_next: FloatArray, heading_points: int) -> FloatArray:
     """Drop points beyond the successor's start, then append it (paper III-H)."""
-    unit = _end_heading(line, at_end=True)
+    unit = _end_heading(line, at_end=True, points=heading_points)
     ahead = (line[:, :2] - first_next[:2]) @ unit >= -1e-6
     keep = line[~ahead] if (~ahead).sum() >= _MIN_POINTS else line[:_MIN_POINTS]
     return np.vstack([keep, first_next[None, :]])
@@ -236,8 +252,12 @@ def _fill_bridges(
     frame: LocalFrame,
     lane_width_m: float,
     flags: dict[str, list[str]],
+    *,
+    step_m: float,
+    heading_points: int,
 ) -> list[FloatArray | None]:
-    """Replace every missing line by a bridge between its neighbours (module docstring)."""
+    """Replace every missing line by a bridge between its neighbours (module docstring):
+    points every ``step_m``, end headings over ``heading_points`` points."""
     out = list(lines)
     k = 0
     while k < len(run):
@@ -248,15 +268,17 @@ def _fill_bridges(
         while j < len(run) and out[j] is None:
             j += 1
         start = (
-            _end_pose(out[k - 1], True) if k > 0 else _osm_pose(run[k], frame, lane_width_m, True)
+            _end_pose(out[k - 1], True, heading_points)
+            if k > 0
+            else _osm_pose(run[k], frame, lane_width_m, True)
         )
         end = (
-            _end_pose(out[j], False)
+            _end_pose(out[j], False, heading_points)
             if j < len(run)
             else _osm_pose(run[j - 1], frame, lane_width_m, False)
         )
         lengths = np.array([s.length_m for s in run[k:j]])
-        curve = _hermite_bridge(start, end, float(lengths.sum()))
+        curve = _hermite_bridge(start, end, float(lengths.sum()), step_m=step_m)
         cuts = np.concatenate([[0.0], np.cumsum(lengths)]) / lengths.sum() * (len(curve) - 1)
         for i in range(k, j):
             a, b = round(float(cuts[i - k])), round(float(cuts[i - k + 1]))
@@ -266,10 +288,12 @@ def _fill_bridges(
     return out
 
 
-def _end_pose(line: FloatArray | None, at_end: bool) -> tuple[FloatArray, FloatArray]:
+def _end_pose(
+    line: FloatArray | None, at_end: bool, heading_points: int
+) -> tuple[FloatArray, FloatArray]:
     assert line is not None
     point = line[-1] if at_end else line[0]
-    return np.asarray(point, dtype=np.float64), _end_heading(line, at_end)
+    return np.asarray(point, dtype=np.float64), _end_heading(line, at_end, heading_points)
 
 
 def _osm_pose(
@@ -289,13 +313,18 @@ def _osm_pose(
 
 
 def _hermite_bridge(
-    start: tuple[FloatArray, FloatArray], end: tuple[FloatArray, FloatArray], length_m: float
+    start: tuple[FloatArray, FloatArray],
+    end: tuple[FloatArray, FloatArray],
+    length_m: float,
+    *,
+    step_m: float,
 ) -> FloatArray:
-    """Points (M, 3) of a cubic Hermite from start pose to end pose, z linear."""
+    """Points (M, 3) every ``step_m`` of a cubic Hermite from start pose to end pose, z
+    linear."""
     (p0, t0), (p1, t1) = start, end
     chord = float(np.hypot(*(p1[:2] - p0[:2])))
     scale = max(chord, 1e-3)
-    count = max(int(np.ceil(max(length_m, chord) / _BRIDGE_STEP_M)), 2)
+    count = max(int(np.ceil(max(length_m, chord) / step_m)), 2)
     t = np.linspace(0.0, 1.0, count + 1)[:, None]
     xy = (
         (2 * t**3 - 3 * t**2 + 1) * p0[:2]
