@@ -287,3 +287,30 @@ def test_a_segment_a_lane_off_both_neighbours_gets_a_second_chance(
     assert middle in _reconcile(ws)
     ws.write_result(result(middle, 0.0))
     assert middle not in _reconcile(ws)
+
+
+def test_a_second_pass_task_sees_its_neighbours_first_pass_results_only(
+    built: Path, tmp_path: Path
+) -> None:
+    """Issue 18 item 6: while the second pass runs, a neighbour's second-pass result may or
+    may not be written yet; the task must not depend on which (it reads the first pass)."""
+    from lidar2xodr.pipeline.tasks import _neighbour_results
+
+    ws = copy_of(built, tmp_path)
+    ids = ws.segment_ids()
+    edges = {i: ws.read_segment(i).edge for i in ids}
+    middle = next(s for s in ids if len(neighbours_of(s, ids, edges)) >= 2)
+    first, later = neighbours_of(middle, ids, edges)[:2]
+    line = np.zeros((4, 3))
+    for other in (first, later):
+        ws.write_result(SegmentResult(other, line, {}, np.array([3.75]), (), {}))
+    before = [r.reference_m.copy() for r in _neighbour_results(ws, middle)]
+    moved = SegmentResult(first, line + 3.75, {}, np.array([3.75]), (), {})
+    ws.write_result(moved, second_pass=True)  # the neighbour's second pass finished first
+    after = [r.reference_m for r in _neighbour_results(ws, middle)]
+    assert len(before) == len(after) == 2
+    for a, b in zip(before, after, strict=True):
+        np.testing.assert_array_equal(a, b)
+    latest = ws.read_result(first)
+    assert latest is not None
+    np.testing.assert_array_equal(latest.reference_m, line + 3.75)  # the export takes it

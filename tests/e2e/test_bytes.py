@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
+import subprocess
 import sys
 from pathlib import Path
 
@@ -53,6 +55,46 @@ def test_the_map_is_byte_identical_to_the_recorded_one(
 ) -> None:
     sha = map_sha256(tmp_path, scenario, length_km, seed, jobs=1)
     assert sha == EXPECTED[(scenario, length_km, seed)]
+
+
+#: Every segment's lane assignment counts as ambiguous, so every segment gets the second
+#: pass and reads its neighbours' results: the part of the run that depended on which worker
+#: finished first (issue 18 item 6).
+ALL_AMBIGUOUS = "[extraction]\nambiguity_margin = 1000000.0\n"
+
+
+def _cli_build(sim: Path, out: Path, config: Path, options: list[str], hash_seed: str) -> str:
+    env = {**os.environ, "PYTHONHASHSEED": hash_seed}
+    done = subprocess.run(
+        [sys.executable, "-m", "lidar2xodr", "build", str(sim / "drive"), "--osm",
+         str(sim / "map.osm"), "--out", str(out), "--config", str(config), *options],
+        env=env, capture_output=True, text=True, check=False, timeout=600,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "segments again with their neighbours" in done.stderr
+    return hashlib.sha256(out.read_bytes()).hexdigest()
+
+
+@pytest.mark.slow
+def test_same_map_whatever_the_executor_the_workers_and_the_hash_seed(tmp_path: Path) -> None:
+    """STYLE.md 13: in-process, a process pool and Dask, other hash seeds: the same bytes,
+    with every segment's second pass reading its neighbours' results."""
+    scenario, length_km, seed = "ramps", 0.7, 22
+    sim = tmp_path / "sim"
+    simulate(scenario, sim, length_km=length_km, seed=seed)
+    config = tmp_path / "all_ambiguous.toml"
+    config.write_text(ALL_AMBIGUOUS, encoding="utf-8")
+    runs = {
+        "jobs 1, hash seed 1": (["--jobs", "1"], "1"),
+        "jobs 2, hash seed 2": (["--jobs", "2"], "2"),
+        "jobs 2, hash seed 3": (["--jobs", "2"], "3"),
+        "dask 2 workers, hash seed 4": (["--dask-workers", "2"], "4"),
+    }
+    hashes = {
+        name: _cli_build(sim, tmp_path / f"{k}.xodr", config, options, hash_seed)
+        for k, (name, (options, hash_seed)) in enumerate(runs.items())
+    }
+    assert len(set(hashes.values())) == 1, hashes
 
 
 if __name__ == "__main__":  # re-record: python -m tests.e2e.test_bytes DIR
