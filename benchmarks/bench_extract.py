@@ -30,7 +30,7 @@ from tests.extraction.synth import (  # noqa: E402
 from lidar2xodr.config import ExtractionConfig, load_profile  # noqa: E402
 from lidar2xodr.extraction import run_extraction  # noqa: E402
 from lidar2xodr.extraction.accumulate import accumulate  # noqa: E402
-from lidar2xodr.extraction.ground import fit_ground, fit_plane_ransac  # noqa: E402
+from lidar2xodr.extraction.ground import GroundPlanes, fit_ground, fit_plane_ransac  # noqa: E402
 
 FRAME_WINDOW = 5  # frames per plane in the per-frame-window alternative that was measured
 
@@ -88,6 +88,8 @@ def ground_windows() -> list[tuple[str, float, float, float]]:
         poses=data.poses,
         extrinsic=data.extrinsic,
         origin=data.segment.origin,
+        grid_ns=params.deskew_grid_ns,
+        grid_min_points=params.deskew_grid_min_points,
     )
     in_map = data.segment.origin.apply(xyz)
     s, t = hilly.st(in_map[:, 0], in_map[:, 1])
@@ -97,31 +99,13 @@ def ground_windows() -> list[tuple[str, float, float, float]]:
     axis = np.array([1.0, 0.0, 0.0])
     rows = []
     for window in (1000.0, 40.0, 20.0, 10.0, 5.0):
-        planes = fit_ground(
-            xyz_m=xyz,
-            axis=axis,
-            window_m=window,
-            iterations=params.ground_ransac_iterations,
-            inlier_m=params.ground_inlier_m,
-            subsample=params.ground_subsample,
-            max_tilt_deg=params.ground_max_tilt_deg,
-            seed=0,
-        )
+        planes = _fit_ground(xyz, axis, window, params)
         h = planes.height_above(xyz)
         name = "one plane per segment" if window > LENGTH_M else f"distance window {window:.0f} m"
         rows.append((name, *_stats(h, asphalt, far)))
     # what extraction does: planes fitted to an even stride of ground_sample_points
     stride = max(1, -(-xyz.shape[0] // params.ground_sample_points))
-    planes = fit_ground(
-        xyz_m=xyz[::stride],
-        axis=axis,
-        window_m=params.ground_window_m,
-        iterations=params.ground_ransac_iterations,
-        inlier_m=params.ground_inlier_m,
-        subsample=params.ground_subsample,
-        max_tilt_deg=params.ground_max_tilt_deg,
-        seed=0,
-    )
+    planes = _fit_ground(xyz[::stride], axis, params.ground_window_m, params)
     name = (
         f"distance window {params.ground_window_m:.0f} m, fitted to every {stride}th point "
         f"({params.ground_sample_points // 1000} k, the default)"
@@ -129,6 +113,27 @@ def ground_windows() -> list[tuple[str, float, float, float]]:
     rows.append((name, *_stats(planes.height_above(xyz), asphalt, far)))
     rows.append(_frame_windows(xyz, data.time_ns, asphalt, far, params))
     return rows
+
+
+def _fit_ground(
+    xyz: np.ndarray, axis: np.ndarray, window_m: float, params: ExtractionConfig
+) -> GroundPlanes:
+    """Ground planes per ``window_m`` with the config's other settings (seed 0)."""
+    return fit_ground(
+        xyz_m=xyz,
+        axis=axis,
+        window_m=window_m,
+        iterations=params.ground_ransac_iterations,
+        inlier_m=params.ground_inlier_m,
+        subsample=params.ground_subsample,
+        max_tilt_deg=params.ground_max_tilt_deg,
+        refine_max_deg=params.ground_refine_max_deg,
+        min_window_points=params.ground_min_window_points,
+        sparse_share=params.ground_sparse_share,
+        kink_deg=params.ground_kink_deg,
+        kink_neighbours=params.ground_kink_neighbours,
+        seed=0,
+    )
 
 
 def _stats(h: np.ndarray, asphalt: np.ndarray, far: np.ndarray) -> tuple[float, float, float]:
@@ -161,6 +166,7 @@ def _frame_windows(
             inlier_m=params.ground_inlier_m,
             subsample=params.ground_subsample,
             max_tilt_deg=params.ground_max_tilt_deg,
+            refine_max_deg=params.ground_refine_max_deg,
             rng=rng,
         )
         if fit is not None:

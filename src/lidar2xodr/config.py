@@ -125,6 +125,73 @@ class ExtractionConfig(_Frozen):
     link_lateral_m: float = 0.5  # candidates this close to the search line: nearest ahead wins
     link_max_lateral_m: float = 1.0  # candidates further off the search line are never linked
     seed: int = 0
+    # Tuning numbers once module constants of extraction/: all beyond the paper (it gives none).
+    # accumulate.py (III-C)
+    deskew_grid_ns: int = 1_000_000  # III-C: time grid of the fast de-skew (slerp at its nodes)
+    deskew_grid_min_points: int = 10_000  # III-C: fewer points are each slerped exactly
+    # ground.py (III-C)
+    ground_min_window_points: int = 30  # III-C: fewest points a window's own plane is fitted to
+    ground_sparse_share: float = 0.1  # III-C: windows below this x the median borrow a plane
+    ground_kink_deg: float = 2.0  # III-C: a plane tilted more against its neighbours borrows one
+    ground_kink_neighbours: int = 2  # III-C: windows on each side the kink test compares with
+    ground_refine_max_deg: float = 5.0  # III-C: a refit turning the RANSAC plane more is dropped
+    # clustering.py (III-D)
+    merge_end_m: float = 0.5  # III-D: points this close to a cluster's extreme form its end
+    merge_end_axis_m: float = 4.0  # III-D: points this close to an end give its local direction
+    merge_axis_min_m: float = 1.0  # III-D: a local end direction needs points spread this far
+    dbscan_leaf_size: int = 10  # III-D: ball-tree leaf size, for speed (0.032 s vs 0.037 s at 30)
+    # linking.py (III-D)
+    line_score_points: int = 96  # III-D: RANSAC lines are scored on this many points at most
+    direction_nearest: int = 5  # III-D: a lone short marking takes this many nearest long ones
+    direction_weight_max_m: float = 6.0  # III-D: direction weight: marking length up to this
+    link_min_ahead_m: float = 0.5  # III-D: a linked candidate lies at least this far ahead
+    link_min_step_m: float = 1.0  # III-D: a link this long is a short marking's direction
+    # refinement.py (III-E)
+    refine_curve_span_m: float = 30.0  # III-E: chains spanning more search along a fitted parabola
+    refine_curve_fit_m: float = 80.0  # III-E: the parabola fits the centres this near the end
+    refine_curve_fit_rms_m: float = 0.1  # III-E: the parabola is used when its RMS is below this
+    refine_min_radius_m: float = 300.0  # III-E: parabola clipped to this radius (tightest motorway)
+    refine_min_ahead_m: float = 0.5  # III-E: a fused chain start lies at least this far ahead
+    absorb_margin: float = 0.25  # III-E: share of a polyline piece a point may lie beyond its ends
+    absorb_beyond_m: float = 10.0  # III-E: a point may lie this far beyond a polyline's end centres
+    # classify.py (III-F)
+    paint_gap_share: float = 0.5  # III-F: paint nearer than this x the gap is one run
+    period_tolerance_factor: float = 1.5  # III-F: run spacing within this x dash_length_tolerance
+    solid_coverage_min_dashes: float = 2.0  # III-F: the coverage rule needs this many dashes
+    # guide.py (III-G)
+    guide_max_deviation_rad: float = 0.08  # III-G: directions further off the vehicle's are unused
+    guide_link_min_m: float = 1.0  # III-G: shorter links between centres give no direction
+    guide_link_max_m: float = 40.0  # III-G: longer links between centres give no direction
+    guide_weight_max_m: float = 6.0  # III-G: direction weight: marking length up to this
+    guide_step_m: float = 1.0  # III-G: grid step the guide's heading is integrated on
+    # lane_matching.py (III-G)
+    ground_extent_sample_points: int = 10_000  # III-G: asphalt returns sampled for the extent
+    ground_extent_min_points: int = 100  # III-G: fewer asphalt returns give no road extent
+    ground_extent_bin_points: int = 20  # III-G: a distance bin needs this many asphalt returns
+    ground_extent_percentile: float = 1.0  # III-G: asphalt extent: this and 100 - this percentile
+    ground_extent_margin_m: float = 1.5  # III-G: a road edge this far beyond the asphalt costs
+    width_class_min_difference_m: float = 0.05  # III-G: closer paint widths tell no class
+    neighbour_vote_share: float = 0.6  # III-G: share of a group's hits one neighbour border needs
+    neighbour_extend_step_m: float = 1.0  # III-G: point spacing of a border's continuation
+    neighbour_direction_points: int = 20  # III-G: end points a continuation's direction comes from
+    score_misfit_m: float = 0.5  # III-G: a misfit to the lane grid this large costs one point
+    score_class: float = 2.0  # III-G: points for a class fitting its border (solid edge, dashed)
+    score_class_wrong: float = 3.0  # III-G: points lost for a class contradicting its border
+    score_width: float = 1.0  # III-G: points won (lost) for a paint width that fits (does not)
+    score_vote: float = 4.0  # III-G: points won (lost) for agreeing with a neighbour (not)
+    score_unmatched: float = 1.0  # III-G: points lost per stripe group left without a border
+    score_no_ground: float = 1.0  # III-G: points lost per road edge placed beyond the asphalt
+    score_per_lane: float = 0.25  # III-G: points lost per lane when OSM gives no lane count
+    # reference_line.py (III-G)
+    lane_width_max_gap_m: float = 10.0  # III-G: border points this far beyond the other are unused
+    lane_width_tolerance: float = 0.15  # III-G: widths further off the profile's (share) are unused
+    reference_sample_step_m: float = 1.0  # III-G: spacing of the points moved from a marking's axis
+    reference_fit_min_points: int = 3  # III-G: stations with fewer points are interpolated
+    reference_fit_passes: int = 2  # III-G: passes of the robust local line fit
+    reference_outlier_sigmas: float = 3.0  # III-G: residuals beyond this x 1.4826 MAD are dropped
+    reference_outlier_floor_m: float = 0.05  # III-G: residuals below this are never dropped
+    off_road_margin_lanes: float = 0.5  # III-G: reference within lanes + this widths of the track
+    max_off_road_share: float = 0.5  # III-G: a segment with more of its reference line off fails
 
 
 class ExportConfig(_Frozen):

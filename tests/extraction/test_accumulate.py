@@ -5,8 +5,12 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from lidar2xodr.config import ExtractionConfig
 from lidar2xodr.extraction.accumulate import accumulate, interpolate_poses
 from lidar2xodr.model import PoseSeries, Transform
+
+PARAMS = ExtractionConfig()
+GRID = {"grid_ns": PARAMS.deskew_grid_ns, "grid_min_points": PARAMS.deskew_grid_min_points}
 
 
 def _turning_poses() -> PoseSeries:
@@ -48,7 +52,12 @@ def test_a_fixed_map_point_stays_fixed_in_the_segment_frame() -> None:
     sensor_pos = base_pos + base_rot.apply(extrinsic.translation_m)
     xyz_sensor = sensor_rot.inv().apply(target_map - sensor_pos).astype(np.float32)
     out = accumulate(
-        xyz_sensor_m=xyz_sensor, time_ns=times, poses=poses, extrinsic=extrinsic, origin=origin
+        xyz_sensor_m=xyz_sensor,
+        time_ns=times,
+        poses=poses,
+        extrinsic=extrinsic,
+        origin=origin,
+        **GRID,
     )
     expected = origin.inverse().apply(target_map[None, :])[0]
     np.testing.assert_allclose(out, np.broadcast_to(expected, out.shape), atol=2e-5)
@@ -58,6 +67,7 @@ def test_a_fixed_map_point_stays_fixed_in_the_segment_frame() -> None:
         poses=poses,
         extrinsic=extrinsic,
         origin=origin,
+        **GRID,
     )
     assert np.abs(without_deskew - expected).max() > 1.0  # the de-skew matters
 
@@ -75,7 +85,7 @@ def test_fast_grid_path_equals_the_exact_slerp() -> None:
     extrinsic = Transform("base_link", "livox", np.array([1.5, 0.0, 1.6]), np.array([0, 0, 0, 1.0]))
     origin = Transform("map", "segment", poses.position_m[0], poses.rotation_xyzw[0])
     fast = accumulate(
-        xyz_sensor_m=xyz, time_ns=times, poses=poses, extrinsic=extrinsic, origin=origin
+        xyz_sensor_m=xyz, time_ns=times, poses=poses, extrinsic=extrinsic, origin=origin, **GRID
     )
     position, rotation = poses_in_frame(poses=poses, frame=origin.inverse())
     pos, quat = interpolate_poses(
@@ -107,7 +117,7 @@ def test_grid_path_is_exact_with_jittery_poses() -> None:
     )
     origin = Transform("map", "segment", poses.position_m[0], poses.rotation_xyzw[0])
     fast = accumulate(
-        xyz_sensor_m=xyz, time_ns=times, poses=poses, extrinsic=extrinsic, origin=origin
+        xyz_sensor_m=xyz, time_ns=times, poses=poses, extrinsic=extrinsic, origin=origin, **GRID
     )
     position, rotation = poses_in_frame(poses=poses, frame=origin.inverse())
     pos, quat = interpolate_poses(
@@ -136,6 +146,7 @@ def test_node_index_equals_searchsorted() -> None:
             position_m=np.zeros((count, 3)),
             rotation_xyzw=quat,
             extrinsic=extrinsic,
+            grid_ns=PARAMS.deskew_grid_ns,
         )
         clipped = np.clip(times, grid.nodes_ns[0], grid.nodes_ns[-1])
         last = grid.span_ns.shape[0] - 1  # the end time belongs to the last interval
@@ -153,10 +164,15 @@ def test_time_sorted_runs_equal_the_gather_for_any_order() -> None:
     extrinsic = Transform("base_link", "livox", np.array([1.5, 0.1, 1.6]), np.array([0, 0, 0, 1.0]))
     origin = Transform("map", "segment", poses.position_m[0], poses.rotation_xyzw[0])
     in_order = accumulate(
-        xyz_sensor_m=xyz, time_ns=times, poses=poses, extrinsic=extrinsic, origin=origin
+        xyz_sensor_m=xyz, time_ns=times, poses=poses, extrinsic=extrinsic, origin=origin, **GRID
     )
     perm = rng.permutation(n)
     shuffled = accumulate(
-        xyz_sensor_m=xyz[perm], time_ns=times[perm], poses=poses, extrinsic=extrinsic, origin=origin
+        xyz_sensor_m=xyz[perm],
+        time_ns=times[perm],
+        poses=poses,
+        extrinsic=extrinsic,
+        origin=origin,
+        **GRID,
     )
     np.testing.assert_array_equal(shuffled, in_order[perm])

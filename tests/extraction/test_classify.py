@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from lidar2xodr.config import ExtractionConfig
 from lidar2xodr.extraction.classify import classify_stripe
+
+PARAMS = ExtractionConfig()
 
 
 def _classify(lengths: list[float], x: list[float], solid_parts: int = 0) -> str:
@@ -20,6 +23,9 @@ def _classify(lengths: list[float], x: list[float], solid_parts: int = 0) -> str
         dashed_share=0.5,
         min_markings=4,
         solid_coverage=0.7,
+        paint_gap_share=PARAMS.paint_gap_share,
+        period_tolerance_factor=PARAMS.period_tolerance_factor,
+        coverage_min_dashes=PARAMS.solid_coverage_min_dashes,
     )
 
 

@@ -5,7 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from lidar2xodr.config import ExtractionConfig
 from lidar2xodr.extraction.clustering import cluster_markings
+
+PARAMS = ExtractionConfig()
 
 
 def _line(rng: np.random.Generator, x0: float, x1: float, y: float, n: int) -> np.ndarray:
@@ -23,6 +26,10 @@ def _run(points: np.ndarray) -> tuple:  # type: ignore[type-arg]
         max_width_m=0.8,
         merge_gap_m=2.0,
         merge_lateral_m=0.4,
+        end_m=PARAMS.merge_end_m,
+        end_axis_m=PARAMS.merge_end_axis_m,
+        axis_min_m=PARAMS.merge_axis_min_m,
+        leaf_size=PARAMS.dbscan_leaf_size,
     )
 
 
@@ -83,8 +90,9 @@ def test_dbscan_on_voxel_representatives_keeps_the_clusters() -> None:
     dense = [_line(rng, x, x + 6, y, 600) for x in (0.0, 18.0) for y in (0.0, 3.75)]
     sparse = _line(rng, 40.0, 46.0, 0.0, 25)  # a far dash: every point is its own voxel
     xyz = np.concatenate([*dense, sparse])
-    full = dbscan_labels(xyz, eps_m=0.35, min_samples=4, voxel_m=0.0)
-    thin = dbscan_labels(xyz, eps_m=0.35, min_samples=4, voxel_m=0.08)
+    leaf = PARAMS.dbscan_leaf_size
+    full = dbscan_labels(xyz, eps_m=0.35, min_samples=4, voxel_m=0.0, leaf_size=leaf)
+    thin = dbscan_labels(xyz, eps_m=0.35, min_samples=4, voxel_m=0.08, leaf_size=leaf)
     # the same partition (labels may be numbered differently)
     pairs = {(int(a), int(b)) for a, b in zip(full, thin, strict=True)}
     assert len(pairs) == len(set(full.tolist())) == len(set(thin.tolist()))

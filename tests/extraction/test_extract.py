@@ -168,34 +168,20 @@ def test_trace_and_quality(profile: Profile) -> None:
 
 
 def test_only_candidates_and_an_even_ground_sample_are_accumulated() -> None:
-    from lidar2xodr.extraction import points_to_accumulate
+    from lidar2xodr.extraction.accumulate import points_to_accumulate
 
-    params = ExtractionConfig(ground_sample_points=1000)
+    def pick(intensity: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return points_to_accumulate(
+            intensity,
+            sample_points=1000,
+            threshold=PARAMS.reflectivity_retry_threshold,  # the lower one
+            diffuse_scale=PARAMS.diffuse_scale,
+        )
+
     intensity = np.full(10_000, 10.0, dtype=np.float32)
     intensity[[7, 501, 9999]] = 31.0  # above the 20 % retry threshold (30), below 25 %
-    keep, sampled = points_to_accumulate(intensity, params)
+    keep, sampled = pick(intensity)
     assert set(keep.tolist()) == set(range(0, 10_000, 10)) | {7, 501, 9999}
     assert keep[sampled].tolist() == list(range(0, 10_000, 10))
-    small, every = points_to_accumulate(intensity[:900], params)
+    small, every = pick(intensity[:900])
     assert small.tolist() == list(range(900)) and every.all()
-
-
-def test_reference_points_off_the_driven_road_are_left_out(profile: Profile) -> None:
-    from lidar2xodr.extraction import _on_the_driven_road
-
-    x = np.arange(0.0, 100.0, 0.5)
-    track = np.stack([x, np.full_like(x, -3.75), np.zeros_like(x)], axis=1)  # lane 2 of 3
-    line = np.stack([x, np.zeros_like(x), np.zeros_like(x)], axis=1)
-    kept, share = _on_the_driven_road("s", line, track, lanes=3, profile=profile)
-    assert share == 0.0 and kept.shape == line.shape
-    astray = line.copy()
-    astray[160:, 1] += np.linspace(0.0, 25.0, 40)  # the last 20 m run off to 25 m
-    kept, share = _on_the_driven_road("s", astray, track, lanes=3, profile=profile)
-    limit = 3.5 * profile.lanes.lane_width_m
-    assert 0.05 < share < 0.2
-    assert np.all(np.abs(kept[:, 1] + 3.75) <= limit)
-    astray[:130, 1] += 15.0
-    with pytest.raises(
-        SegmentError, match=r"s: reference line off the driven road: 78% of it farther than 13.1 m"
-    ):
-        _on_the_driven_road("s", astray, track, lanes=3, profile=profile)

@@ -5,7 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from lidar2xodr.config import ExtractionConfig
 from lidar2xodr.extraction.ground import fit_ground, fit_plane_ransac, ground_mask
+
+PARAMS = ExtractionConfig()
 
 
 def _crest(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -19,7 +22,23 @@ def _crest(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _kwargs() -> dict[str, float | int]:
-    return {"iterations": 100, "inlier_m": 0.08, "subsample": 1500, "max_tilt_deg": 15.0}
+    return {
+        "iterations": 100,
+        "inlier_m": 0.08,
+        "subsample": 1500,
+        "max_tilt_deg": 15.0,
+        "refine_max_deg": PARAMS.ground_refine_max_deg,
+    }
+
+
+def _windows() -> dict[str, float | int]:
+    return {
+        **_kwargs(),
+        "min_window_points": PARAMS.ground_min_window_points,
+        "sparse_share": PARAMS.ground_sparse_share,
+        "kink_deg": PARAMS.ground_kink_deg,
+        "kink_neighbours": PARAMS.ground_kink_neighbours,
+    }
 
 
 def test_windows_follow_a_crest_where_one_plane_cannot() -> None:
@@ -27,11 +46,11 @@ def test_windows_follow_a_crest_where_one_plane_cannot() -> None:
     road, rail = _crest(rng)
     pts = np.concatenate([road, rail])
     axis = np.array([1.0, 0.0, 0.0])
-    planes = fit_ground(xyz_m=pts, axis=axis, window_m=10.0, seed=0, **_kwargs())  # type: ignore[arg-type]
+    planes = fit_ground(xyz_m=pts, axis=axis, window_m=10.0, seed=0, **_windows())  # type: ignore[arg-type]
     mask = ground_mask(xyz_m=pts, planes=planes, inlier_m=0.08)
     assert mask[: road.shape[0]].mean() > 0.99
     assert mask[road.shape[0] :].mean() < 0.01
-    single = fit_ground(xyz_m=pts, axis=axis, window_m=1000.0, seed=0, **_kwargs())  # type: ignore[arg-type]
+    single = fit_ground(xyz_m=pts, axis=axis, window_m=1000.0, seed=0, **_windows())  # type: ignore[arg-type]
     assert np.sqrt(np.mean(single.height_above(road) ** 2)) > 0.3
     assert np.sqrt(np.mean(planes.height_above(road) ** 2)) < 0.02
 
@@ -41,7 +60,7 @@ def test_points_below_the_plane_are_kept() -> None:
     road, _ = _crest(rng)
     ditch = road[:500] - np.array([0.0, 0.0, 1.0])
     pts = np.concatenate([road, ditch])
-    planes = fit_ground(xyz_m=pts, axis=np.array([1.0, 0, 0]), window_m=10.0, seed=0, **_kwargs())  # type: ignore[arg-type]
+    planes = fit_ground(xyz_m=pts, axis=np.array([1.0, 0, 0]), window_m=10.0, seed=0, **_windows())  # type: ignore[arg-type]
     assert ground_mask(xyz_m=ditch, planes=planes, inlier_m=0.08).all()
 
 
@@ -57,7 +76,7 @@ def test_no_level_plane_raises() -> None:
         is None
     )
     with pytest.raises(ValueError, match="no level ground plane"):
-        fit_ground(xyz_m=wall, axis=np.array([0.0, 1.0, 0.0]), window_m=10.0, seed=0, **_kwargs())  # type: ignore[arg-type]
+        fit_ground(xyz_m=wall, axis=np.array([0.0, 1.0, 0.0]), window_m=10.0, seed=0, **_windows())  # type: ignore[arg-type]
 
 
 def test_window_index_equals_searchsorted_also_on_the_edges() -> None:

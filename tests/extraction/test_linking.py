@@ -4,11 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 
+from lidar2xodr.config import ExtractionConfig
 from lidar2xodr.extraction.linking import (
     chains_from_successors,
     fit_line_ransac,
     link_markings,
 )
+
+PARAMS = ExtractionConfig()
+SCORE_POINTS = PARAMS.line_score_points
 
 
 def test_ransac_direction_ignores_outliers() -> None:
@@ -16,7 +20,13 @@ def test_ransac_direction_ignores_outliers() -> None:
     t = rng.uniform(-3, 3, 100)
     line = np.stack([t * np.cos(0.1), t * np.sin(0.1), 0.01 * t], axis=1)
     outliers = rng.uniform(-3, 3, (30, 3))
-    d = fit_line_ransac(np.concatenate([line, outliers]), iterations=60, inlier_m=0.05, rng=rng)
+    d = fit_line_ransac(
+        np.concatenate([line, outliers]),
+        iterations=60,
+        inlier_m=0.05,
+        score_points=SCORE_POINTS,
+        rng=rng,
+    )
     assert d[0] > 0
     np.testing.assert_allclose(d, [np.cos(0.1), np.sin(0.1), 0.01], atol=0.01)
 
@@ -41,6 +51,8 @@ def _link(centres: np.ndarray, dirs: np.ndarray) -> list[list[int]]:
         gamma=0.5,
         lateral_m=0.5,
         max_lateral_m=1.0,
+        min_ahead_m=PARAMS.link_min_ahead_m,
+        min_step_m=PARAMS.link_min_step_m,
     )
     return chains_from_successors(succ)
 
@@ -74,8 +86,16 @@ def test_batched_ransac_matches_one_by_one() -> None:
 
     rng = np.random.default_rng(4)
     sets = [rng.normal(size=(n, 3)) * np.array([2.0, 0.05, 0.01]) for n in (2, 3, 30, 200)]
-    batched = ransac_directions(sets, iterations=40, inlier_m=0.05, rng=np.random.default_rng(0))
+    batched = ransac_directions(
+        sets,
+        iterations=40,
+        inlier_m=0.05,
+        score_points=SCORE_POINTS,
+        rng=np.random.default_rng(0),
+    )
     one_rng = np.random.default_rng(0)
     for points, d in zip(sets, batched, strict=True):
-        one = fit_line_ransac(points, iterations=40, inlier_m=0.05, rng=one_rng)
+        one = fit_line_ransac(
+            points, iterations=40, inlier_m=0.05, score_points=SCORE_POINTS, rng=one_rng
+        )
         np.testing.assert_allclose(d, one, atol=1e-9)

@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from lidar2xodr.config import ExtractionConfig
 from lidar2xodr.extraction.refinement import refine_chains
+
+PARAMS = ExtractionConfig()
 
 
 def _arc(radius_m: float, s: np.ndarray, t: float) -> np.ndarray:
@@ -22,6 +25,13 @@ def _refine(chains: list[list[int]], centres: np.ndarray) -> list[list[int]]:
         radius_m=1.875,
         absorb_lateral_m=0.4,
         max_lateral_m=1.0,
+        curve_span_m=PARAMS.refine_curve_span_m,
+        curve_fit_m=PARAMS.refine_curve_fit_m,
+        curve_fit_rms_m=PARAMS.refine_curve_fit_rms_m,
+        min_radius_m=PARAMS.refine_min_radius_m,
+        min_ahead_m=PARAMS.refine_min_ahead_m,
+        absorb_margin=PARAMS.absorb_margin,
+        absorb_beyond_m=PARAMS.absorb_beyond_m,
     )
 
 

@@ -8,6 +8,10 @@ segment <- map = ``segment.origin.inverse()``.
 The poses are moved into the segment frame once (a few hundred poses) and interpolated
 there: a constant left factor commutes with slerp, so this equals interpolating in the map
 frame and is cheaper and numerically tighter (segment coordinates are small).
+
+Only the points used later are de-skewed (:func:`points_to_accumulate`); the vehicle's own
+track in the segment frame (:func:`vehicle_track`) serves the ground axis (step 2) and the
+guide and road checks of step 8.
 """
 
 from __future__ import annotations
@@ -19,14 +23,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from lidar2xodr.extraction.markings import select_markings
 from lidar2xodr.geo import interpolate_poses as geo_interpolate
 from lidar2xodr.geo import quat_multiply
 from lidar2xodr.model import FloatArray, IntArray, PoseSeries, Transform, quat_to_matrix
 
 log = logging.getLogger(__name__)
-
-_GRID_NS = 1_000_000  # slerp grid of the fast path (1 ms)
-_GRID_MIN_POINTS = 10_000  # below this many points the exact per-point slerp is cheap enough
 
 
 def rotate_points(points_m: FloatArray, rot: FloatArray) -> FloatArray:
@@ -74,6 +76,38 @@ def rotate(quat_xyzw: FloatArray, vectors: FloatArray) -> FloatArray:
     return out
 
 
+def points_to_accumulate(
+    intensity: NDArray[np.float32], *, sample_points: int, threshold: float, diffuse_scale: float
+) -> tuple[IntArray, NDArray[np.bool_]]:
+    """Indices of the points worth de-skewing, and which of them form the ground sample.
+
+    Only two kinds of points are ever used after step 1 (paper III-C): marking candidates
+    (reflectivity at or above ``threshold``, the lower of the two thresholds, ~5 % of a
+    motorway cloud) and the points the ground planes are fitted to. RANSAC draws
+    ``ground_subsample`` points per window anyway, so the planes come from an even stride of
+    the cloud (``sample_points``, default 40 k; every point when the cloud is smaller). The
+    ground test (inlier or below) is then applied to the candidates only: the result for
+    them is the paper's, at a fraction of the cost (the Horizon's 1 M points per 5 s).
+    """
+    count = intensity.shape[0]
+    stride = max(1, -(-count // sample_points))
+    wanted = select_markings(intensity=intensity, threshold=threshold, diffuse_scale=diffuse_scale)
+    wanted[::stride] = True
+    keep: IntArray = np.flatnonzero(wanted)
+    return keep, keep % stride == 0
+
+
+def vehicle_track(*, poses: PoseSeries, to_segment: Transform) -> tuple[FloatArray, FloatArray]:
+    """Vehicle positions (P, 3) and forward unit vectors (P, 3) in the segment frame.
+
+    ``to_segment``: segment <- map (``segment.origin.inverse()``).
+    """
+    position = to_segment.apply(poses.position_m)
+    forward_map = quat_to_matrix(poses.rotation_xyzw)[:, :, 0]
+    forward = to_segment.apply(forward_map) - to_segment.apply(np.zeros((1, 3)))
+    return position, forward
+
+
 def accumulate(
     *,
     xyz_sensor_m: NDArray[np.float32],
@@ -81,18 +115,22 @@ def accumulate(
     poses: PoseSeries,
     extrinsic: Transform,
     origin: Transform,
+    grid_ns: int,
+    grid_min_points: int,
 ) -> FloatArray:
     """All points (N, 3) float64 in the segment frame, each de-skewed at its own time.
 
     ``poses``: base_link in the map frame; ``extrinsic``: base_link <- sensor;
     ``origin``: map <- segment. Points outside the pose span take the nearest pose.
+    From ``grid_min_points`` points on, the transforms are slerped on a grid of
+    ``grid_ns`` (1 ms) and blended linearly between its nodes (:func:`_accumulate_on_grid`).
     """
     position, rotation = poses_in_frame(poses=poses, frame=origin.inverse())
     if log.isEnabledFor(logging.DEBUG):
         early, late = time_ns < poses.time_ns[0], time_ns > poses.time_ns[-1]
         outside = int(np.count_nonzero(early | late))
         log.debug("%d points outside the pose span take the nearest pose", outside)
-    if time_ns.shape[0] < _GRID_MIN_POINTS or len(poses) < 2:
+    if time_ns.shape[0] < grid_min_points or len(poses) < 2:
         ext_rot = quat_to_matrix(extrinsic.rotation_xyzw)
         base = rotate_points(np.asarray(xyz_sensor_m, dtype=np.float64), ext_rot)
         base += extrinsic.translation_m
@@ -109,6 +147,7 @@ def accumulate(
         position_m=position,
         rotation_xyzw=rotation,
         extrinsic=extrinsic,
+        grid_ns=grid_ns,
     )
     return _accumulate_on_grid(np.asarray(xyz_sensor_m), time_ns, grid)
 
@@ -117,14 +156,16 @@ def accumulate(
 class _Grid:
     """Segment <- sensor transforms at time nodes: a 1 ms grid plus every pose time.
 
-    ``nodes_ns``: (K + 1,) sorted node times; ``span_ns``: (K,) float node intervals;
-    ``rot``: (9, K + 1) rotation entries (row-major) per node, ``rot_step``: (9, K) their
-    change to the next node; ``shift``/``shift_step``: the same for the translation
-    ``R(t) · t_ext + p(t)`` (3 rows). ``cell_node``: (C,) node index of each 1 ms grid node;
-    ``cell_split_ns``: (C,) time of the one pose node inside each grid cell (int64 max when
-    none); both empty when a cell holds more than one pose (then a searchsorted is used).
+    ``cell_ns``: the grid step (1 ms); ``nodes_ns``: (K + 1,) sorted node times; ``span_ns``:
+    (K,) float node intervals; ``rot``: (9, K + 1) rotation entries (row-major) per node,
+    ``rot_step``: (9, K) their change to the next node; ``shift``/``shift_step``: the same
+    for the translation ``R(t) · t_ext + p(t)`` (3 rows). ``cell_node``: (C,) node index of
+    each 1 ms grid node; ``cell_split_ns``: (C,) time of the one pose node inside each grid
+    cell (int64 max when none); both empty when a cell holds more than one pose (then a
+    searchsorted is used).
     """
 
+    cell_ns: int
     nodes_ns: IntArray
     cell_node: IntArray
     cell_split_ns: IntArray
@@ -142,6 +183,7 @@ def _grid_transforms(
     position_m: FloatArray,
     rotation_xyzw: FloatArray,
     extrinsic: Transform,
+    grid_ns: int,
 ) -> _Grid:
     """Interpolate the poses onto the nodes and fold the extrinsic into each node.
 
@@ -151,7 +193,7 @@ def _grid_transforms(
     """
     t_lo = int(max(time_ns.min(), pose_time_ns[0]))
     t_hi = int(min(time_ns.max(), pose_time_ns[-1]))
-    grid = np.arange(t_lo, t_hi, _GRID_NS, dtype=np.int64)
+    grid = np.arange(t_lo, t_hi, grid_ns, dtype=np.int64)
     inner = pose_time_ns[(pose_time_ns > t_lo) & (pose_time_ns < t_hi)]
     nodes = np.sort(np.concatenate([grid, inner, [t_lo, max(t_hi, t_lo + 1)]]))
     nodes = nodes[np.concatenate([[True], nodes[1:] != nodes[:-1]])]  # np.unique, 5x faster
@@ -164,6 +206,7 @@ def _grid_transforms(
     shift = (np.einsum("kij,j->ki", grid_r, extrinsic.translation_m) + grid_p).T.copy()
     cell_node, cell_split = _cells(grid, nodes)
     return _Grid(
+        cell_ns=grid_ns,
         nodes_ns=nodes,
         cell_node=cell_node,
         cell_split_ns=cell_split,
@@ -194,7 +237,7 @@ def _node_index(clipped_ns: IntArray, grid: _Grid) -> IntArray:
     if grid.cell_node.size == 0:
         out: IntArray = np.searchsorted(grid.nodes_ns, clipped_ns, side="right") - 1
         return out
-    cell = np.minimum((clipped_ns - grid.nodes_ns[0]) // _GRID_NS, grid.cell_node.shape[0] - 1)
+    cell = np.minimum((clipped_ns - grid.nodes_ns[0]) // grid.cell_ns, grid.cell_node.shape[0] - 1)
     index: IntArray = grid.cell_node.take(cell) + (clipped_ns >= grid.cell_split_ns.take(cell))
     return index
 

@@ -80,37 +80,47 @@ def classify_stripe(
     dashed_share: float,
     min_markings: int,
     solid_coverage: float,
+    paint_gap_share: float,
+    period_tolerance_factor: float,
+    coverage_min_dashes: float,
 ) -> MarkingClass:
-    """Class of one stripe from its markings' lengths and centres (M, 3) in chain order."""
+    """Class of one stripe from its markings' lengths and centres (M, 3) in chain order.
+
+    Runs of paint join markings less than ``paint_gap_share`` (0.5) of the regulatory gap
+    apart; run spacing is periodic within ``period_tolerance_factor`` (1.5) x ``tolerance``;
+    the coverage rule (4.) needs a span of more than ``coverage_min_dashes`` (2) dashes.
+    """
     count = lengths_m.shape[0]
     if count == 0:
         return "unknown"
     if solid_parts > count / 2:
         return "solid"
-    centres, lengths = paint_groups(centres_m, lengths_m, max_gap_m=gap_length_m / 2)
+    centres, lengths = paint_groups(centres_m, lengths_m, max_gap_m=paint_gap_share * gap_length_m)
     runs = lengths.shape[0]
     if float(lengths.max()) > solid_min_length_m:
         return "solid"
     near_dash = np.abs(lengths - dash_length_m) <= tolerance * dash_length_m
     centre_distance = dash_length_m + gap_length_m
+    period_tolerance = period_tolerance_factor * tolerance
     if (
         runs >= 2
         and np.count_nonzero(near_dash) > dashed_share * runs
-        and _periodic(centres, centre_distance, 1.5 * tolerance, dashed_share)
+        and _periodic(centres, centre_distance, period_tolerance, dashed_share)
     ):
         return "dashed"
     if runs > min_markings:
         gaps = np.linalg.norm(np.diff(centres, axis=0), axis=1)
         spans = np.maximum(np.round(gaps / centre_distance), 1.0)
         mean = float(np.mean(gaps / spans))
-        periodic = _periodic(centres, centre_distance, 1.5 * tolerance, dashed_share)
+        periodic = _periodic(centres, centre_distance, period_tolerance, dashed_share)
         if abs(mean - centre_distance) <= tolerance * centre_distance and periodic:
             return "dashed"
         if float(np.mean(gaps)) < dash_length_m:
             return "solid"
     if runs >= 2:
         span = float(np.linalg.norm(centres[-1] - centres[0])) + float(lengths[0] + lengths[-1]) / 2
-        if span > 2 * dash_length_m and float(lengths.sum()) > solid_coverage * span:
+        long_enough = span > coverage_min_dashes * dash_length_m
+        if long_enough and float(lengths.sum()) > solid_coverage * span:
             return "solid"
     return "unknown"
 

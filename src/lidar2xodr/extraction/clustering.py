@@ -33,15 +33,11 @@ from lidar2xodr.model import FloatArray, IntArray, Marking
 
 log = logging.getLogger(__name__)
 
-_INNER_SHARE = 0.8  # the 10-90 % quantile range of a uniform band is 0.8 of its width
-_UP = np.array([0.0, 0.0, 1.0])
-_END_M = 0.5  # points this close to a cluster's extreme form its end
-_END_AXIS_M = 4.0  # points this close to the extreme give the end's local direction
-_AXIS_MIN_M = 1.0  # a local direction needs points spread over at least this length
-_QUANTILES = (0.1, 0.5, 0.9)
+# Not tuning (definitions and numerics; the tuning numbers are ExtractionConfig fields):
+_QUANTILES = (0.1, 0.5, 0.9)  # the width is measured as the 10-90 % quantile range ...
+_INNER_SHARE = 0.8  # ... which for a uniform band is 0.8 of its width (a consequence)
 _DEGENERATE = 1e-9  # relative eigenvalue gap below which the axis comes from an SVD
-_DBSCAN_TREE = "ball_tree"
-_DBSCAN_LEAF = 10  # measured 0.032 s against 0.037 s for the default 30 (Horizon benchmark)
+_DBSCAN_TREE = "ball_tree"  # an algorithm choice (same labels as the k-d tree, faster)
 
 
 @dataclass(frozen=True, slots=True)
@@ -223,17 +219,30 @@ def cluster_markings(
     max_width_m: float,
     merge_gap_m: float,
     merge_lateral_m: float,
+    end_m: float,
+    end_axis_m: float,
+    axis_min_m: float,
+    leaf_size: int,
     voxel_m: float = 0.0,
 ) -> tuple[tuple[Marking, ...], tuple[tuple[int, ...], ...]]:
     """Markings and the chains of solid parts (indices into the markings, in order).
 
-    ``voxel_m``: DBSCAN sees one point per voxel of this size (see :func:`dbscan_labels`).
+    ``voxel_m``: DBSCAN sees one point per voxel of this size (see :func:`dbscan_labels`);
+    ``end_m``, ``end_axis_m``, ``axis_min_m``: the cluster ends of :func:`merge_collinear`.
     """
     if xyz_m.shape[0] < min_samples:
         return (), ()
-    labels = dbscan_labels(xyz_m, eps_m=eps_m, min_samples=min_samples, voxel_m=voxel_m)
+    labels = dbscan_labels(
+        xyz_m, eps_m=eps_m, min_samples=min_samples, voxel_m=voxel_m, leaf_size=leaf_size
+    )
     labels = merge_collinear(
-        xyz_m=xyz_m, labels=labels, gap_m=merge_gap_m, lateral_m=merge_lateral_m
+        xyz_m=xyz_m,
+        labels=labels,
+        gap_m=merge_gap_m,
+        lateral_m=merge_lateral_m,
+        end_m=end_m,
+        end_axis_m=end_axis_m,
+        axis_min_m=axis_min_m,
     )
     clusters = _grouped(xyz_m, labels)
     directions = principal_directions(clusters)
@@ -260,7 +269,7 @@ def cluster_markings(
 
 
 def dbscan_labels(
-    xyz_m: FloatArray, *, eps_m: float, min_samples: int, voxel_m: float
+    xyz_m: FloatArray, *, eps_m: float, min_samples: int, voxel_m: float, leaf_size: int
 ) -> NDArray[np.int64]:
     """scikit-learn's DBSCAN label (N,) of every point; -1 for noise.
 
@@ -271,11 +280,10 @@ def dbscan_labels(
     ``eps_m``) keep 14 400 of them; on the benchmark segments the clusters are the same
     (adjusted Rand index 1.000 Horizon, 0.994 Mid-70, where a few sparse far points turn
     to noise), at 0.025 instead of 0.057 s. Sparse points are their own voxel: DBSCAN
-    sees them unchanged.
+    sees them unchanged. ``leaf_size`` of the ball tree: 10 took 0.032 s against 0.037 s
+    for scikit-learn's default 30 (Horizon benchmark).
     """
-    dbscan = DBSCAN(
-        eps=eps_m, min_samples=min_samples, algorithm=_DBSCAN_TREE, leaf_size=_DBSCAN_LEAF
-    )
+    dbscan = DBSCAN(eps=eps_m, min_samples=min_samples, algorithm=_DBSCAN_TREE, leaf_size=leaf_size)
     if voxel_m <= 0.0:
         out: NDArray[np.int64] = dbscan.fit_predict(xyz_m).astype(np.int64)
         return out
@@ -314,32 +322,42 @@ def _members(xyz_m: FloatArray, labels: NDArray[np.int64]) -> list[FloatArray]:
 
 
 def merge_collinear(
-    *, xyz_m: FloatArray, labels: NDArray[np.int64], gap_m: float, lateral_m: float
+    *,
+    xyz_m: FloatArray,
+    labels: NDArray[np.int64],
+    gap_m: float,
+    lateral_m: float,
+    end_m: float,
+    end_axis_m: float,
+    axis_min_m: float,
 ) -> NDArray[np.int64]:
     """Labels with collinear fragments of one painted line joined (beyond the paper).
 
     Sparse Livox scans break a dash or a solid line into pieces of decimetres to metres.
-    Each cluster gets two ends (mean of the points within ``_END_M`` of its extremes) with a
-    local direction (principal axis of the points within ``_END_AXIS_M`` of the end, so
-    curved solid lines keep merging). Two ends join their clusters when they are at most
-    ``gap_m`` apart and each lies within ``lateral_m`` of the other's local axis (the axis of
-    the longer end alone when the other cluster is too short to have a direction). The gap
-    of a dashed line (12 m) is far above ``gap_m``: dashes stay apart.
+    Each cluster gets two ends (mean of the points within ``end_m`` of its extremes) with a
+    local direction (principal axis of the points within ``end_axis_m`` of the end, so
+    curved solid lines keep merging; only when they spread over ``axis_min_m``). Two ends
+    join their clusters when they are at most ``gap_m`` apart and each lies within
+    ``lateral_m`` of the other's local axis (the axis of the longer end alone when the other
+    cluster is too short to have a direction). The gap of a dashed line (12 m) is far above
+    ``gap_m``: dashes stay apart.
     """
     ids = np.unique(labels[labels >= 0])
     if ids.size < 2:
         return labels
-    end_arr, axis_arr, spans = _cluster_ends(_grouped(xyz_m, labels))
+    end_arr, axis_arr, spans = _cluster_ends(
+        _grouped(xyz_m, labels), end_m=end_m, end_axis_m=end_axis_m, axis_min_m=axis_min_m
+    )
     owner = np.arange(end_arr.shape[0]) // 2  # ends 2k (low) and 2k + 1 (high) of cluster k
     parent = np.arange(ids.size)
     for a, b in cKDTree(end_arr).query_pairs(gap_m):
         if owner[a] == owner[b]:
             continue
         offsets = [
-            _off_axis(end_arr[a], axis_arr[a], end_arr[b]) if spans[a] >= _AXIS_MIN_M else 0.0,
-            _off_axis(end_arr[b], axis_arr[b], end_arr[a]) if spans[b] >= _AXIS_MIN_M else 0.0,
+            _off_axis(end_arr[a], axis_arr[a], end_arr[b]) if spans[a] >= axis_min_m else 0.0,
+            _off_axis(end_arr[b], axis_arr[b], end_arr[a]) if spans[b] >= axis_min_m else 0.0,
         ]
-        if max(spans[a], spans[b]) >= _AXIS_MIN_M and max(offsets) <= lateral_m:
+        if max(spans[a], spans[b]) >= axis_min_m and max(offsets) <= lateral_m:
             ra, rb = _root(parent, int(owner[a])), _root(parent, int(owner[b]))
             parent[max(ra, rb)] = min(ra, rb)
     roots = np.array([_root(parent, k) for k in range(ids.size)])
@@ -349,7 +367,9 @@ def merge_collinear(
     return out
 
 
-def _cluster_ends(clusters: PointGroups) -> tuple[FloatArray, FloatArray, FloatArray]:
+def _cluster_ends(
+    clusters: PointGroups, *, end_m: float, end_axis_m: float, axis_min_m: float
+) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Both ends of every cluster: points (2K, 3), local unit axes (2K, 3), the lengths
     (2K,) those axes rest on; rows 2k and 2k + 1 are the low and high end of cluster k."""
     k = clusters.counts.shape[0]
@@ -366,15 +386,15 @@ def _cluster_ends(clusters: PointGroups) -> tuple[FloatArray, FloatArray, FloatA
     spans = np.zeros(2 * k)
     for e, extreme in enumerate(extremes):
         off = np.abs(along - extreme.take(own))
-        tip = off <= _END_M
+        tip = off <= end_m
         tip_count = np.bincount(own[tip], minlength=k)
         for j in range(3):
             ends[e::2, j] = np.bincount(own[tip], clusters.points_m[tip, j], k) / tip_count
-        near = off <= _END_AXIS_M
+        near = off <= end_axis_m
         top = np.maximum.reduceat(np.where(near, along, -np.inf), clusters.starts)
         bottom = np.minimum.reduceat(np.where(near, along, np.inf), clusters.starts)
         spans[e::2] = top - bottom
-        wide = np.flatnonzero(top - bottom >= _AXIS_MIN_M)
+        wide = np.flatnonzero(top - bottom >= axis_min_m)
         if wide.size:
             pick = near & np.isin(own, wide)
             sub = PointGroups._from_counts(

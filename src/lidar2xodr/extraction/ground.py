@@ -35,10 +35,9 @@ from lidar2xodr.model import FloatArray
 log = logging.getLogger(__name__)
 
 BoolArray = NDArray[np.bool_]
-_MIN_WINDOW_POINTS = 30
-_KINK_DEG = 2.0
+# not tuning: a rounding bound of the integer division (window_index), the result is exact
 _EDGE_MARGIN = 1e-7  # window quotients this close to an integer are checked exactly
-_SPARSE_SHARE = 0.1  # windows with fewer points than this share of the median borrow a plane
+_SHORT_CHORD_M = 1.0  # not tuning: a shorter chord has no direction (travel_axis)
 
 
 @dataclass(frozen=True, slots=True)
@@ -95,6 +94,17 @@ def window_index(along_m: FloatArray, edges_m: FloatArray) -> NDArray[np.int64]:
     return index
 
 
+def travel_axis(position_m: FloatArray) -> FloatArray:
+    """Horizontal unit chord (3,) from the first to the last vehicle position (segment frame).
+
+    The windows are laid out along it; +x when the positions are less than 1 m apart.
+    """
+    chord = (position_m[-1] - position_m[0]) * np.array([1.0, 1.0, 0.0])
+    norm = float(np.linalg.norm(chord))
+    out: FloatArray = chord / norm if norm > _SHORT_CHORD_M else np.array([1.0, 0.0, 0.0])
+    return out
+
+
 def fit_plane_ransac(
     points_m: FloatArray,
     *,
@@ -102,6 +112,7 @@ def fit_plane_ransac(
     inlier_m: float,
     subsample: int,
     max_tilt_deg: float,
+    refine_max_deg: float,
     rng: np.random.Generator,
 ) -> tuple[FloatArray, float] | None:
     """Best plane (upward normal, offset) of (N, 3) points, or None when none is level enough."""
@@ -110,7 +121,12 @@ def fit_plane_ransac(
     take = min(subsample, points_m.shape[0])
     sub = points_m[rng.choice(points_m.shape[0], size=take, replace=False)]
     return _fit_sample(
-        sub, iterations=iterations, inlier_m=inlier_m, max_tilt_deg=max_tilt_deg, rng=rng
+        sub,
+        iterations=iterations,
+        inlier_m=inlier_m,
+        max_tilt_deg=max_tilt_deg,
+        refine_max_deg=refine_max_deg,
+        rng=rng,
     )
 
 
@@ -120,9 +136,14 @@ def _fit_sample(
     iterations: int,
     inlier_m: float,
     max_tilt_deg: float,
+    refine_max_deg: float,
     rng: np.random.Generator,
 ) -> tuple[FloatArray, float] | None:
-    """RANSAC on the drawn subsample ``sub`` (M, 3): all hypotheses scored at once."""
+    """RANSAC on the drawn subsample ``sub`` (M, 3): all hypotheses scored at once.
+
+    The best plane is refitted by least squares to its inliers, unless that turns it by more
+    than ``refine_max_deg``.
+    """
     take = sub.shape[0]
     tri = rng.integers(0, take, size=(iterations, 3))
     a, b, c = sub[tri[:, 0]], sub[tri[:, 1]], sub[tri[:, 2]]
@@ -146,7 +167,7 @@ def _fit_sample(
     score[~level] = -1
     best = int(np.argmax(score))
     inliers = sub[np.abs(dot_rows(sub, normal[best]) - offset[best]) < inlier_m]
-    return _least_squares_plane(inliers, normal[best], float(offset[best]))
+    return _least_squares_plane(inliers, normal[best], float(offset[best]), refine_max_deg)
 
 
 def _cross(u: FloatArray, v: FloatArray) -> FloatArray:
@@ -159,14 +180,14 @@ def _cross(u: FloatArray, v: FloatArray) -> FloatArray:
 
 
 def _least_squares_plane(
-    points_m: FloatArray, normal: FloatArray, offset: float
+    points_m: FloatArray, normal: FloatArray, offset: float, max_turn_deg: float
 ) -> tuple[FloatArray, float]:
     if points_m.shape[0] < 3:
         return normal, offset
     centre = points_m.mean(axis=0)
     _, _, vt = np.linalg.svd(points_m - centre, full_matrices=False)
     refined = vt[2] * (1.0 if vt[2, 2] >= 0 else -1.0)
-    if float(refined @ normal) < np.cos(np.radians(5.0)):
+    if float(refined @ normal) < np.cos(np.radians(max_turn_deg)):
         return normal, offset
     return refined, float(refined @ centre)
 
@@ -180,13 +201,19 @@ def fit_ground(
     inlier_m: float,
     subsample: int,
     max_tilt_deg: float,
+    refine_max_deg: float,
+    min_window_points: int,
+    sparse_share: float,
+    kink_deg: float,
+    kink_neighbours: int,
     seed: int,
 ) -> GroundPlanes:
     """One RANSAC plane per ``window_m`` of ``xyz_m · axis``; sparse windows borrow a neighbour.
 
-    A window with fewer than 10 % of the median window's points (the far end of the
-    segment, seen only from afar) takes the plane of the nearest fitted window: measured,
-    its own fit is metres off.
+    A window with fewer than ``sparse_share`` (10 %) of the median window's points, or fewer
+    than ``min_window_points`` (the far end of the segment, seen only from afar), takes the
+    plane of the nearest fitted window: measured, its own fit is metres off. So does a
+    window whose plane is a kink (:func:`_drop_kinks`).
 
     Raises ValueError when no window holds a level plane (the caller names the segment).
     """
@@ -207,7 +234,7 @@ def fit_ground(
     bounds = np.concatenate([[0], np.cumsum(sizes)])
     normals = np.full((count, 3), np.nan)
     offsets = np.full(count, np.nan)
-    min_points = max(_MIN_WINDOW_POINTS, int(_SPARSE_SHARE * np.median(sizes[sizes > 0])))
+    min_points = max(min_window_points, int(sparse_share * np.median(sizes[sizes > 0])))
     for w in range(count):
         if sizes[w] < min_points:
             continue
@@ -219,11 +246,12 @@ def fit_ground(
             iterations=iterations,
             inlier_m=inlier_m,
             max_tilt_deg=max_tilt_deg,
+            refine_max_deg=refine_max_deg,
             rng=rng,
         )
         if fit is not None:
             normals[w], offsets[w] = fit
-    _drop_kinks(normals, offsets)
+    _drop_kinks(normals, offsets, max_deg=kink_deg, neighbours=kink_neighbours)
     good = np.flatnonzero(np.isfinite(offsets))
     if good.size == 0:
         raise ValueError("no level ground plane in any window")
@@ -240,22 +268,25 @@ def _along(xyz_m: FloatArray, axis: FloatArray) -> FloatArray:
     return out
 
 
-def _drop_kinks(normals: FloatArray, offsets: FloatArray) -> None:
-    """Invalidate (in place) planes tilted against their neighbourhood by > _KINK_DEG.
+def _drop_kinks(
+    normals: FloatArray, offsets: FloatArray, *, max_deg: float, neighbours: int
+) -> None:
+    """Invalidate (in place) planes tilted against their neighbourhood by > ``max_deg``.
 
     A real road turns its plane by tenths of a degree per window (crest R 2000 m: 0.3
-    degrees per 10 m); a window far off the median of its +-2 neighbours was fitted to the
-    verge or a vehicle and takes a neighbour's plane instead.
+    degrees per 10 m); a window far off the median of its +-``neighbours`` (2) neighbours
+    was fitted to the verge or a vehicle and takes a neighbour's plane instead.
     """
     fitted = np.isfinite(offsets)
     bad = []
     for w in np.flatnonzero(fitted):
-        near = [k for k in range(w - 2, w + 3) if 0 <= k < offsets.size and fitted[k] and k != w]
-        if len(near) < 2:
+        window = range(w - neighbours, w + neighbours + 1)
+        near = [k for k in window if 0 <= k < offsets.size and fitted[k] and k != w]
+        if len(near) < 2:  # one neighbour is no neighbourhood to compare with
             continue
         median = np.median(normals[near], axis=0)
         median /= np.linalg.norm(median)
-        if float(normals[w] @ median) < np.cos(np.radians(_KINK_DEG)):
+        if float(normals[w] @ median) < np.cos(np.radians(max_deg)):
             bad.append(w)
     offsets[bad] = np.nan
 

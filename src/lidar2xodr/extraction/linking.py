@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import itertools
 import logging
+from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -41,19 +42,19 @@ from lidar2xodr.model import FloatArray, IntArray, Marking
 
 log = logging.getLogger(__name__)
 
-_MIN_AHEAD_M = 0.5
-_CONSENSUS_NEAREST = 5
-_MIN_LINK_M = 1.0
-_SCORE_POINTS = 96  # hypotheses are scored on an even stride of at most this many points
-
 
 def fit_line_ransac(
-    points_m: FloatArray, *, iterations: int, inlier_m: float, rng: np.random.Generator
+    points_m: FloatArray,
+    *,
+    iterations: int,
+    inlier_m: float,
+    score_points: int,
+    rng: np.random.Generator,
 ) -> FloatArray:
     """Unit direction (3,) of the best RANSAC line through (N, 3) points, oriented to +x.
 
     All point-pair hypotheses are scored at once on an even stride of at most
-    ``_SCORE_POINTS`` of the points (a Horizon dash has ~300: scoring them all cost more
+    ``score_points`` (96) of the points (a Horizon dash has ~300: scoring them all cost more
     than DBSCAN, and 96 points rank 40 lines as well); the winner is refined by the
     principal axis of its inliers in that sample (direction noise ~ 0.015 m / 6 m / sqrt 96
     = 3e-4 rad for a dash).
@@ -66,7 +67,7 @@ def fit_line_ransac(
     d = b - a
     length = np.linalg.norm(d, axis=1)
     d = d / np.maximum(length, 1e-12)[:, None]
-    sample = points_m[:: _score_stride(n)]
+    sample = points_m[:: _score_stride(n, score_points)]
     inside = _line_distances2(sample, a, d) < inlier_m**2
     score = inside.sum(axis=0)
     score[length < 1e-6] = -1
@@ -98,18 +99,32 @@ def _line_distances2(points_m: FloatArray, origins: FloatArray, dirs: FloatArray
 
 
 def with_ransac_directions(
-    markings: tuple[Marking, ...], *, iterations: int, inlier_m: float, seed: int
+    markings: tuple[Marking, ...],
+    *,
+    iterations: int,
+    inlier_m: float,
+    score_points: int,
+    seed: int,
 ) -> tuple[Marking, ...]:
     """The markings with their RANSAC line direction (centre, length, width recomputed)."""
     rng = np.random.default_rng(seed)
     dirs = ransac_directions(
-        [m.points_m for m in markings], iterations=iterations, inlier_m=inlier_m, rng=rng
+        [m.points_m for m in markings],
+        iterations=iterations,
+        inlier_m=inlier_m,
+        score_points=score_points,
+        rng=rng,
     )
     return rebuilt(markings, dirs)
 
 
 def ransac_directions(
-    points: list[FloatArray], *, iterations: int, inlier_m: float, rng: np.random.Generator
+    points: list[FloatArray],
+    *,
+    iterations: int,
+    inlier_m: float,
+    score_points: int,
+    rng: np.random.Generator,
 ) -> FloatArray:
     """:func:`fit_line_ransac` (M, 3) of every point set, batched over the sets.
 
@@ -121,7 +136,9 @@ def ransac_directions(
     big, draws = [], []
     for k, p in enumerate(points):
         if p.shape[0] < 3:
-            out[k] = fit_line_ransac(p, iterations=iterations, inlier_m=inlier_m, rng=rng)
+            out[k] = fit_line_ransac(
+                p, iterations=iterations, inlier_m=inlier_m, score_points=score_points, rng=rng
+            )
         else:
             big.append(k)
             draws.append(rng.integers(0, p.shape[0], size=(iterations, 2)))
@@ -133,7 +150,8 @@ def ransac_directions(
     d = b - a
     length = np.sqrt((d * d).sum(axis=2))
     d = d / np.maximum(length, 1e-12)[..., None]
-    sample = PointGroups.of([points[k][:: _score_stride(points[k].shape[0])] for k in big])
+    stride = [_score_stride(points[k].shape[0], score_points) for k in big]
+    sample = PointGroups.of([points[k][::step] for k, step in zip(big, stride, strict=True)])
     inside = _grouped_line_distances2(sample, a, d) < inlier_m**2
     score = np.add.reduceat(inside.astype(np.int64), sample.starts, axis=0)
     score[length < 1e-6] = -1
@@ -151,9 +169,9 @@ def ransac_directions(
     return out
 
 
-def _score_stride(count: int) -> int:
+def _score_stride(count: int, score_points: int) -> int:
     """Stride of the even scoring sample of ``count`` points (:func:`fit_line_ransac`)."""
-    return max(1, -(-count // _SCORE_POINTS))
+    return max(1, -(-count // score_points))
 
 
 def _grouped_line_distances2(groups: PointGroups, a: FloatArray, d: FloatArray) -> FloatArray:
@@ -184,21 +202,24 @@ def consensus_directions(
     lengths_m: FloatArray,
     min_length_m: float,
     radius_m: float,
+    nearest: int,
+    weight_max_m: float,
 ) -> FloatArray:
     """Directions of short markings replaced by the length-weighted mean of their neighbours.
 
     Beyond the paper: on sparse Livox data many clusters are partial scans well below a
     metre, whose RANSAC line points anywhere and would send the search to the neighbouring
     stripe. Markings shorter than ``min_length_m`` take the mean direction of the markings
-    at least that long within ``radius_m`` (3D); without such neighbours they keep theirs.
+    at least that long within ``radius_m`` (3D), each weighted by its length up to
+    ``weight_max_m``; without such neighbours, that of the ``nearest`` long ones.
     """
     long = lengths_m >= min_length_m
     out = directions.copy()
     if not long.any() or long.all():
         return out
     tree = cKDTree(centres_m[long])
-    long_dirs = directions[long] * np.minimum(lengths_m[long], 6.0)[:, None]
-    nearest = min(_CONSENSUS_NEAREST, int(long.sum()))
+    long_dirs = directions[long] * np.minimum(lengths_m[long], weight_max_m)[:, None]
+    nearest = min(nearest, int(long.sum()))
     for i in np.flatnonzero(~long):
         near = tree.query_ball_point(centres_m[i], radius_m)
         if not near:  # no long marking around: the few nearest ones, however far
@@ -233,13 +254,16 @@ def link_markings(
     gamma: float,
     lateral_m: float,
     max_lateral_m: float,
+    min_ahead_m: float,
+    min_step_m: float,
     reliable: NDArray[np.bool_] | None = None,
 ) -> IntArray:
     """Successor index (M,) of every marking (-1 = none); ``successor`` pre-links solid parts.
 
     Markings are visited by increasing distance to the segment origin. ``reliable``: markings
     long enough for their own direction; for the others, once reached, the vector from
-    their predecessor stands in for v*(i) in the stabilisation.
+    their predecessor (when at least ``min_step_m`` long) stands in for v*(i) in the
+    stabilisation. Candidates lie at least ``min_ahead_m`` ahead.
     """
     if reliable is None:
         reliable = np.ones(centres_m.shape[0], dtype=bool)
@@ -257,7 +281,7 @@ def link_markings(
         if pred[i] >= 0:
             own = directions[i]
             link = centres_m[i] - centres_m[pred[i]]
-            if not reliable[i] and float(np.linalg.norm(link)) >= _MIN_LINK_M:
+            if not reliable[i] and float(np.linalg.norm(link)) >= min_step_m:
                 own = link / float(np.linalg.norm(link))  # a partial scan: trust the chain
             v = gamma * own + (1 - gamma) * directions[pred[i]]
             v = v / max(float(np.linalg.norm(v)), 1e-12)
@@ -270,6 +294,7 @@ def link_markings(
             radius_m=radius_m,
             lateral_m=lateral_m,
             max_lateral_m=max_lateral_m,
+            min_ahead_m=min_ahead_m,
             pred=pred,
         )
         if j >= 0:
@@ -287,6 +312,7 @@ def _search(
     radius_m: float,
     lateral_m: float,
     max_lateral_m: float,
+    min_ahead_m: float,
     pred: IntArray,
 ) -> int:
     head = head_of(i, pred)
@@ -296,8 +322,8 @@ def _search(
         if found.size == 0:
             continue
         ahead = (centres_m[found] - centres_m[i]) @ v
-        found = found[ahead > _MIN_AHEAD_M]
-        ahead = ahead[ahead > _MIN_AHEAD_M]
+        found = found[ahead > min_ahead_m]
+        ahead = ahead[ahead > min_ahead_m]
         if found.size:
             offsets = lateral_offset(centres_m[i], v, centres_m[found])
             near = offsets <= max_lateral_m
@@ -330,3 +356,15 @@ def solid_successors(count: int, solid_chains: tuple[tuple[int, ...], ...]) -> I
         for a, b in itertools.pairwise(chain):
             succ[a] = b
     return succ
+
+
+def markings_centres(markings: Sequence[Marking], chain: Sequence[int]) -> FloatArray:
+    """(M, 3) centres of the chain's markings in chain order."""
+    return np.array([markings[i].centre_m for i in chain], dtype=np.float64).reshape(-1, 3)
+
+
+def paint_width(markings: Sequence[Marking], chain: Sequence[int]) -> float:
+    """Paint width (m) of a chain: its markings' widths weighted by their point counts."""
+    widths = np.array([markings[i].width_m for i in chain])
+    weights = np.array([markings[i].points_m.shape[0] for i in chain], dtype=np.float64)
+    return float(np.average(widths, weights=weights))

@@ -4,7 +4,7 @@ Thresholds are fractions of *diffuse* reflectance. Livox reports reflectivity 0-
 0-150 maps linearly to 0-100 % diffuse reflectance and 151-255 are retro-reflectors, so a
 fraction f is the value ``f x 150`` (``diffuse_scale``): 25 % -> 37.5, 20 % -> 30.
 The paper's 25 % and its retry at 20 % (25 % - 5 %) are config defaults; the retry itself
-is decided by :func:`lidar2xodr.extraction.extract_segment`.
+is decided by :func:`lidar2xodr.extraction.run_extraction`.
 """
 
 from __future__ import annotations
@@ -29,6 +29,26 @@ def select_markings(
     """Points at or above the reflectivity threshold (a fraction, e.g. 0.25)."""
     mask: BoolArray = intensity >= reflectivity_value(threshold, diffuse_scale=diffuse_scale)
     return mask
+
+
+def marking_points(
+    *,
+    xyz_m: FloatArray,
+    ground: BoolArray,
+    intensity: NDArray[np.float32],
+    threshold: float,
+    diffuse_scale: float,
+    radius_m: float,
+    min_neighbours: int,
+) -> FloatArray:
+    """Marking candidates (M, 3): ground points (mask (N,)) at or above ``threshold``, without
+    radius outliers (:func:`remove_radius_outliers`)."""
+    bright = select_markings(intensity=intensity, threshold=threshold, diffuse_scale=diffuse_scale)
+    # indices instead of a boolean mask on the (N, 3) cloud: masks are 3x slower here
+    cand = xyz_m[np.flatnonzero(np.logical_and(bright, ground, out=bright))]
+    keep = remove_radius_outliers(xyz_m=cand, radius_m=radius_m, min_neighbours=min_neighbours)
+    out: FloatArray = cand[keep]
+    return out
 
 
 def voxel_groups(xyz_m: FloatArray, size_m: float) -> tuple[IntArray, IntArray, IntArray]:

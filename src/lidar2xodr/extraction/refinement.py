@@ -21,14 +21,7 @@ import numpy as np
 
 from lidar2xodr.model import FloatArray
 
-_UP = np.array([0.0, 0.0, 1.0])
-_CURVE_SPAN_M = 30.0
-_CURVE_FIT_M = 80.0
-_CURVE_FIT_RMS_M = 0.1
-_MAX_CURV_TERM = 1.0 / (2 * 300.0)  # parabola term of a 300 m radius, the tightest motorway
-_MIN_AHEAD_M = 0.5
-_ABSORB_MARGIN = 0.25  # share of a polyline piece a point may lie beyond its ends
-_ABSORB_BEYOND_M = 10.0  # distance a point may lie beyond the polyline's first/last centre
+_UP = np.array([0.0, 0.0, 1.0])  # not tuning: the segment frame's vertical
 
 
 def order_chain(chain: list[int], centres_m: FloatArray) -> list[int]:
@@ -45,9 +38,20 @@ def order_chain(chain: list[int], centres_m: FloatArray) -> list[int]:
 
 
 def _end_model(
-    pts: FloatArray, fallback_dir: FloatArray
+    pts: FloatArray,
+    fallback_dir: FloatArray,
+    *,
+    curve_span_m: float,
+    curve_fit_m: float,
+    curve_fit_rms_m: float,
+    min_radius_m: float,
 ) -> tuple[FloatArray, FloatArray, FloatArray, float]:
-    """End point, unit direction, horizontal left normal and curvature term of a chain end."""
+    """End point, unit direction, horizontal left normal and curvature term of a chain end.
+
+    The curvature term is that of a parabola fitted to the centres within ``curve_fit_m``
+    of the end, when they span more than ``curve_span_m`` and fit within ``curve_fit_rms_m``
+    (RMS), clipped to the parabola of the radius ``min_radius_m``; else 0.
+    """
     end = pts[-1]
     v = pts[-1] - pts[-2] if pts.shape[0] >= 2 else fallback_dir
     v = v / max(float(np.linalg.norm(v)), 1e-12)
@@ -56,14 +60,15 @@ def _end_model(
     curv = 0.0
     rel = pts - end
     along = rel @ v
-    keep = along > -_CURVE_FIT_M
-    if pts.shape[0] >= 3 and float(-along[keep].min()) > _CURVE_SPAN_M:
+    keep = along > -curve_fit_m
+    if pts.shape[0] >= 3 and float(-along[keep].min()) > curve_span_m:
         a, lat = along[keep], rel[keep] @ side
         design = np.stack([a, a**2], axis=1)
         coef, *_ = np.linalg.lstsq(design, lat, rcond=None)
         fit_rms = float(np.sqrt(np.mean((design @ coef - lat) ** 2)))
-        if fit_rms <= _CURVE_FIT_RMS_M:  # a zigzag of fragments says nothing about curvature
-            curv = float(np.clip(coef[1], -_MAX_CURV_TERM, _MAX_CURV_TERM))
+        if fit_rms <= curve_fit_rms_m:  # a zigzag of fragments says nothing about curvature
+            max_term = 1.0 / (2 * min_radius_m)  # the parabola term of that radius
+            curv = float(np.clip(coef[1], -max_term, max_term))
     return end, v, side, curv
 
 
@@ -77,8 +82,19 @@ def refine_chains(
     radius_m: float,
     absorb_lateral_m: float,
     max_lateral_m: float,
+    curve_span_m: float,
+    curve_fit_m: float,
+    curve_fit_rms_m: float,
+    min_radius_m: float,
+    min_ahead_m: float,
+    absorb_margin: float,
+    absorb_beyond_m: float,
 ) -> list[list[int]]:
-    """Fused chains, each ordered along the road, sorted by their start's origin distance."""
+    """Fused chains, each ordered along the road, sorted by their start's origin distance.
+
+    ``curve_*``, ``min_radius_m``: the parabola of a chain end (:func:`_end_model`); fused
+    starts lie at least ``min_ahead_m`` ahead; ``absorb_*``: see :func:`absorb_overlapping`.
+    """
     work = [order_chain(c, centres_m) for c in chains if c]
     work.sort(key=lambda c: float(np.linalg.norm(centres_m[c[0]])))
     alive = [True] * len(work)
@@ -96,31 +112,50 @@ def refine_chains(
                 distances=distances,
                 radius_m=radius_m,
                 max_lateral_m=max_lateral_m,
+                curve_span_m=curve_span_m,
+                curve_fit_m=curve_fit_m,
+                curve_fit_rms_m=curve_fit_rms_m,
+                min_radius_m=min_radius_m,
+                min_ahead_m=min_ahead_m,
             )
             if j < 0:
                 break
             work[k] = work[k] + work[j]
             alive[j] = False
     fused = [c for c, a in zip(work, alive, strict=True) if a]
-    return absorb_overlapping(chains=fused, centres_m=centres_m, lateral_m=absorb_lateral_m)
+    return absorb_overlapping(
+        chains=fused,
+        centres_m=centres_m,
+        lateral_m=absorb_lateral_m,
+        margin=absorb_margin,
+        beyond_m=absorb_beyond_m,
+    )
 
 
 def absorb_overlapping(
-    *, chains: list[list[int]], centres_m: FloatArray, lateral_m: float
+    *,
+    chains: list[list[int]],
+    centres_m: FloatArray,
+    lateral_m: float,
+    margin: float,
+    beyond_m: float,
 ) -> list[list[int]]:
     """Chains lying on another chain's line merged into it (beyond the paper).
 
     Fragments of one line that the end-to-start search cannot fuse because they overlap
     along the road (interleaved partial scans) become one stripe when the centres of the
     shorter chain that overlap the longer one all lie within ``lateral_m`` of its centre
-    polyline.
+    polyline. A centre overlaps a polyline piece when it lies at most ``margin`` of the
+    piece beyond its ends, or ``beyond_m`` beyond the polyline's first or last centre.
     """
     order = sorted(range(len(chains)), key=lambda k: -len(chains[k]))
     merged: list[list[int]] = []
     for k in order:
         chain = chains[k]
         for target in merged:
-            if len(target) >= 2 and _on_polyline(centres_m[chain], centres_m[target], lateral_m):
+            if len(target) >= 2 and _on_polyline(
+                centres_m[chain], centres_m[target], lateral_m, margin=margin, beyond_m=beyond_m
+            ):
                 target.extend(chain)
                 target[:] = order_chain(target, centres_m)
                 break
@@ -130,7 +165,9 @@ def absorb_overlapping(
     return merged
 
 
-def _on_polyline(points: FloatArray, line: FloatArray, lateral_m: float) -> bool:
+def _on_polyline(
+    points: FloatArray, line: FloatArray, lateral_m: float, *, margin: float, beyond_m: float
+) -> bool:
     """Points overlap the polyline's extent (+ a margin) and all overlapping ones are within
     ``lateral_m`` of it (points beyond its ends continue it and do not count)."""
     a, b = line[:-1], line[1:]
@@ -138,10 +175,10 @@ def _on_polyline(points: FloatArray, line: FloatArray, lateral_m: float) -> bool
     seg_len2 = np.maximum(np.einsum("ij,ij->i", seg, seg), 1e-12)
     rel = points[:, None, :] - a[None, :, :]
     u = np.einsum("pij,ij->pi", rel, seg) / seg_len2
-    lo = np.full(seg_len2.shape, -_ABSORB_MARGIN)
-    hi = np.full(seg_len2.shape, 1 + _ABSORB_MARGIN)
-    lo[0] = -_ABSORB_BEYOND_M / np.sqrt(seg_len2[0])
-    hi[-1] = 1 + _ABSORB_BEYOND_M / np.sqrt(seg_len2[-1])
+    lo = np.full(seg_len2.shape, -margin)
+    hi = np.full(seg_len2.shape, 1 + margin)
+    lo[0] = -beyond_m / np.sqrt(seg_len2[0])
+    hi[-1] = 1 + beyond_m / np.sqrt(seg_len2[-1])
     inside = (u >= lo) & (u <= hi)
     proj = a[None] + u[..., None] * seg[None]  # extended line: lateral distance only
     dist = np.linalg.norm(points[:, None, :] - proj, axis=2)
@@ -160,20 +197,32 @@ def _find_start(
     distances: FloatArray,
     radius_m: float,
     max_lateral_m: float,
+    curve_span_m: float,
+    curve_fit_m: float,
+    curve_fit_rms_m: float,
+    min_radius_m: float,
+    min_ahead_m: float,
 ) -> int:
     chain = work[k]
     others = [j for j in range(len(work)) if alive[j] and j != k]
     if not others:
         return -1
     starts = centres_m[[work[j][0] for j in others]]
-    end, v, side, curv = _end_model(centres_m[chain], directions[chain[-1]])
+    end, v, side, curv = _end_model(
+        centres_m[chain],
+        directions[chain[-1]],
+        curve_span_m=curve_span_m,
+        curve_fit_m=curve_fit_m,
+        curve_fit_rms_m=curve_fit_rms_m,
+        min_radius_m=min_radius_m,
+    )
     rel = starts - end
     ahead = rel @ v
     lateral = rel - ahead[:, None] * v - (curv * ahead**2)[:, None] * side
     offset = np.linalg.norm(lateral, axis=1)
     for d in distances:
         centre = end + v * d + side * curv * d * d
-        hit = (np.linalg.norm(starts - centre, axis=1) <= radius_m) & (ahead > _MIN_AHEAD_M)
+        hit = (np.linalg.norm(starts - centre, axis=1) <= radius_m) & (ahead > min_ahead_m)
         hit &= offset <= max_lateral_m
         if hit.any():
             best = np.flatnonzero(hit)[np.argmin(offset[hit])]

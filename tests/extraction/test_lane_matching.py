@@ -1,0 +1,97 @@
+"""Step 8: stripes matched to lane borders, neighbour votes (paper III-G)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lidar2xodr.config import ExtractionConfig
+from lidar2xodr.extraction.lane_matching import (
+    Assignment,
+    BorderGroup,
+    BorderScores,
+    assign_borders,
+    neighbour_votes,
+)
+from lidar2xodr.model import MarkingClass
+
+PARAMS = ExtractionConfig()
+SCORES = BorderScores(
+    misfit_m=PARAMS.score_misfit_m,
+    class_fit=PARAMS.score_class,
+    class_wrong=PARAMS.score_class_wrong,
+    width=PARAMS.score_width,
+    vote=PARAMS.score_vote,
+    unmatched=PARAMS.score_unmatched,
+    no_ground=PARAMS.score_no_ground,
+    per_lane=PARAMS.score_per_lane,
+)
+
+
+def _group(offset: float, kind: MarkingClass, wide: bool | None) -> BorderGroup:
+    return BorderGroup((0,), offset, kind, wide, 10)
+
+
+def _assign(
+    groups: list[BorderGroup], lanes: int | None = 3, votes: list[int | None] | None = None
+) -> Assignment:
+    return assign_borders(
+        groups=groups,
+        lanes=lanes,
+        max_lanes=5,
+        lane_width_m=3.75,
+        shoulder_m=2.5,
+        ground_extent_m=None,
+        votes=votes or [None] * len(groups),
+        max_misfit_m=0.8,
+        margin=1.0,
+        ground_margin_m=PARAMS.ground_extent_margin_m,
+        scores=SCORES,
+    )
+
+
+def test_full_cross_section() -> None:
+    groups = [
+        _group(5.6, "solid", True),
+        _group(1.9, "dashed", False),
+        _group(-1.85, "dashed", False),
+        _group(-5.6, "solid", True),
+    ]
+    result = _assign(groups)
+    assert result.borders == (0, 1, 2, 3)
+    assert not result.ambiguous
+    inferred = _assign(groups, lanes=None)
+    assert inferred.lanes == 3
+    assert inferred.borders == (0, 1, 2, 3)
+
+
+def test_right_edge_and_a_dashed_line_left_of_it() -> None:
+    result = _assign([_group(1.9, "dashed", False), _group(-1.85, "solid", True)])
+    assert result.borders == (2, 3)
+    assert not result.ambiguous
+
+
+def test_one_separator_is_ambiguous_until_a_neighbour_votes() -> None:
+    groups = [_group(0.0, "dashed", False)]
+    guess = _assign(groups)
+    assert guess.ambiguous
+    assert "border assignment" in guess.reason
+    decided = _assign(groups, votes=[2])
+    assert decided.borders == (2,)
+    assert not decided.ambiguous
+
+
+def test_neighbour_votes_follow_the_continued_border() -> None:
+    x = np.arange(0.0, 50.0, 0.5)
+    borders = {b: np.stack([x, 1.875 - 3.75 * b + 0 * x, 0 * x], 1) for b in range(4)}
+    ours = np.array([[60.0, -1.9, 0.0], [78.0, -1.85, 0.0]])
+    far = np.array([[200.0, -1.9, 0.0]])
+    votes = neighbour_votes(
+        group_points_m=[ours, far],
+        neighbour_borders_m=[borders],
+        match_m=0.75,
+        extend_m=25.0,
+        extend_step_m=PARAMS.neighbour_extend_step_m,
+        direction_points=PARAMS.neighbour_direction_points,
+        vote_share=PARAMS.neighbour_vote_share,
+    )
+    assert votes == [1, None]
