@@ -27,6 +27,7 @@ ALLOWED: dict[str, frozenset[str]] = {
     "pipeline": frozenset({"io", "evaluation", "review", *STEPS}),
     "demo": frozenset({"io", "evaluation", "simulation", "segmentation", "pipeline"}),
     "cli": frozenset({"io", "evaluation", "review", "simulation", "pipeline", "demo", *STEPS}),
+    "__main__": frozenset({"cli"}),  # python -m lidar2xodr
 }
 
 
