@@ -1,9 +1,13 @@
 """Typed settings: national rules from ``profiles/*.toml`` plus algorithm parameters.
 
-Every number the paper gives (METHOD.md) is a default here, never a literal in a stage.
-The resolved config is written into every workspace (``config.toml``) and printed by
-``lidar2xodr config --dump``. Stage functions take plain keyword arguments; this module is
-the one place that maps the config onto them (STYLE.md 3, 4).
+Every number the paper gives (METHOD.md) is a default here, never a literal in a stage,
+and so is every tuning number we added: one section per stage, each field with a one-line
+comment naming its paper section. The resolved config is written into every workspace
+(``config.toml``) and printed by ``lidar2xodr config --dump``. Stage functions take plain
+keyword arguments (STYLE.md 3, 4): the conductor maps a :class:`Config` onto the steps in
+one place (:mod:`lidar2xodr.pipeline.stages`), and a step with many functions maps its own
+section onto them in one module (:mod:`lidar2xodr.extraction.steps`,
+:func:`lidar2xodr.export.plan_fit_settings`).
 """
 
 from __future__ import annotations
@@ -57,73 +61,73 @@ class Profile(_Frozen):
 class SegmentationConfig(_Frozen):
     """Paper III-B and the point reduction of III-C."""
 
-    match_radius_m: float = 25.0
-    heading_tolerance_deg: float = 45.0
-    distance_weight: float = 1.0
-    heading_weight_m_per_rad: float = 10.0
-    continuity_penalty_m: float = 5.0
-    merge_window_h: float = 8.0
-    drop_above_sensor_m: float = 0.0
-    lateral_margin_m: float = 1.0
-    layer_penalty_m: float = 10.0
-    continuity_gap_s: float = 1.0
-    frame_lead_s: float = 1.0
-    pose_margin_s: float = 1.0
-    default_lanes: int = 2
-    default_link_lanes: int = 1
-    along_weight: float = 50.0
-    branch_penalty_m: float = 1000.0
-    branch_hops: int = 3
+    match_radius_m: float = 25.0  # III-B: OSM edges farther from a pose are no candidates
+    heading_tolerance_deg: float = 45.0  # III-B: edges turned more are no candidates
+    distance_weight: float = 1.0  # III-B: cost per metre between pose and edge
+    heading_weight_m_per_rad: float = 10.0  # III-B: cost of heading difference, metres per radian
+    continuity_penalty_m: float = 5.0  # III-B: cost of leaving the last edge's neighbours
+    merge_window_h: float = 8.0  # III-B: passes of one edge closer in time are one observation
+    drop_above_sensor_m: float = 0.0  # III-C step 2: points this far above the sensor are dropped
+    lateral_margin_m: float = 1.0  # III-C step 3: kept beyond the OSM road width on each side
+    layer_penalty_m: float = 10.0  # III-B: cost of an edge on another layer (overpasses)
+    continuity_gap_s: float = 1.0  # III-B: a time gap this long resets the continuity term
+    frame_lead_s: float = 1.0  # III-C: frames this long before a pass see its road ahead
+    pose_margin_s: float = 1.0  # III-C: poses kept beyond a pass for the de-skew
+    default_lanes: int = 2  # III-B: lanes of a carriageway without an OSM lanes tag
+    default_link_lanes: int = 1  # III-B: lanes of a link (ramp) without an OSM lanes tag
+    along_weight: float = 50.0  # III-B: cost of a pose beyond an edge's ends, per share of it
+    branch_penalty_m: float = 1000.0  # III-B: cost of an edge not reachable from the last one
+    branch_hops: int = 3  # III-B: graph hops that count as reachable
 
 
 class ExtractionConfig(_Frozen):
     """Paper III-C to III-G; thresholds as fractions of diffuse reflectance (Livox 0-150)."""
 
-    ground_ransac_iterations: int = 100
-    ground_inlier_m: float = 0.08
-    reflectivity_threshold: float = 0.25
-    reflectivity_retry_threshold: float = 0.20
-    outlier_radius_m: float = 0.3
-    outlier_min_neighbours: int = 3
-    dbscan_eps_m: float = 0.35
-    dbscan_min_samples: int = 4
-    dbscan_voxel_m: float = 0.08  # DBSCAN sees one point per voxel (clustering.dbscan_labels)
-    solid_min_length_m: float = 12.0
-    solid_part_length_m: float = 6.0
-    gamma: float = 0.5
-    search_step_m: float = 3.0
-    search_max_factor: float = 1.5
-    refine_max_factor: float = 3.5
-    dash_length_tolerance: float = 0.10
-    dashed_share: float = 0.5
-    distance_rule_min_markings: int = 4
-    reference_spacing_m: float = 0.5
+    ground_ransac_iterations: int = 100  # III-C step 4: RANSAC hypotheses per ground window
+    ground_inlier_m: float = 0.08  # III-C step 4: plane distance of a ground inlier
+    reflectivity_threshold: float = 0.25  # III-C step 6: paint from 25 % diffuse reflectance
+    reflectivity_retry_threshold: float = 0.20  # III-C step 6: the retry at 25 % - 5 %
+    outlier_radius_m: float = 0.3  # III-C step 7: radius of the outlier removal
+    outlier_min_neighbours: int = 3  # III-C step 7: fewer neighbours in it: an outlier
+    dbscan_eps_m: float = 0.35  # III-D: DBSCAN neighbourhood radius
+    dbscan_min_samples: int = 4  # III-D: DBSCAN core point size
+    dbscan_voxel_m: float = 0.08  # III-D: DBSCAN sees one point per voxel (speed)
+    solid_min_length_m: float = 12.0  # III-D: longer clusters are solid
+    solid_part_length_m: float = 6.0  # III-D: solid clusters are cut into parts this long
+    gamma: float = 0.5  # III-D: direction stabilisation v(i+1) = g v*(i) + (1 - g) v*(i-1)
+    search_step_m: float = 3.0  # III-D: step of the search distance d
+    search_max_factor: float = 1.5  # III-D: d_max = this x the regulatory centre distance
+    refine_max_factor: float = 3.5  # III-E: d_max of the chain-end search
+    dash_length_tolerance: float = 0.10  # III-F: dash length within +-10 % of the rule
+    dashed_share: float = 0.5  # III-F: dashed if more than this share of markings fit
+    distance_rule_min_markings: int = 4  # III-F: the centre-distance rule needs more markings
+    reference_spacing_m: float = 0.5  # III-G: spacing of the dense reference line
     # Additions of the extraction stage (issue 5); not numbers of the paper unless noted.
-    diffuse_scale: float = 150.0  # Livox reflectivity 0-150 = 0-100 % diffuse reflectance
-    ground_window_m: float = 10.0  # distance window of one RANSAC plane (see ground.py)
-    ground_subsample: int = 1000  # points drawn per window for the RANSAC hypotheses
-    ground_sample_points: int = 40_000  # even stride of the cloud the planes are fitted to
-    ground_max_tilt_deg: float = 15.0
-    line_ransac_iterations: int = 40
-    line_inlier_m: float = 0.1
-    max_marking_width_m: float = 0.8  # wider clusters are not paint (grass, vehicles)
-    search_radius_factor: float = 0.5  # ball radius = 0.5 x lane width (paper III-D)
-    solid_coverage: float = 0.7  # painted share of a stripe's span above which it is solid
-    border_max_misfit_m: float = 0.8
-    group_tolerance_m: float = 0.5  # stripes closer laterally than this are one border
-    ambiguity_margin: float = 1.0
-    neighbour_match_m: float = 0.75
-    neighbour_extend_m: float = 25.0  # neighbour borders continued straight beyond their ends
-    reference_window_m: float = 6.0  # half window of the robust local line fit
-    guide_bin_m: float = 10.0
-    direction_min_length_m: float = 2.0  # shorter markings take their neighbours' direction
-    direction_radius_m: float = 20.0
-    merge_gap_m: float = 2.0  # collinear cluster fragments closer than this are one marking
-    merge_lateral_m: float = 0.4
-    absorb_lateral_m: float = 0.4  # chains on another chain's line are one stripe
-    link_lateral_m: float = 0.5  # candidates this close to the search line: nearest ahead wins
-    link_max_lateral_m: float = 1.0  # candidates further off the search line are never linked
-    seed: int = 0
+    diffuse_scale: float = 150.0  # III-C: Livox reflectivity 0-150 = 0-100 % diffuse
+    ground_window_m: float = 10.0  # III-C step 4: road length of one RANSAC plane
+    ground_subsample: int = 1000  # III-C step 4: points drawn per window for hypotheses
+    ground_sample_points: int = 40_000  # III-C step 4: even stride of the cloud fitted to
+    ground_max_tilt_deg: float = 15.0  # III-C step 4: steeper RANSAC planes are no ground
+    line_ransac_iterations: int = 40  # III-D: hypotheses of the RANSAC 3D line fit
+    line_inlier_m: float = 0.1  # III-D: inlier distance of the RANSAC 3D line fit
+    max_marking_width_m: float = 0.8  # III-D: wider clusters are not paint (grass, vehicles)
+    search_radius_factor: float = 0.5  # III-D: ball radius = this x the lane width
+    solid_coverage: float = 0.7  # III-F: painted share of a span above which solid
+    border_max_misfit_m: float = 0.8  # III-G: a stripe farther off every border matches none
+    group_tolerance_m: float = 0.5  # III-G: stripes laterally closer are one border
+    ambiguity_margin: float = 1.0  # III-G: a best assignment closer to the next is ambiguous
+    neighbour_match_m: float = 0.75  # III-G: a neighbour border this near votes for a stripe
+    neighbour_extend_m: float = 25.0  # III-G: neighbour borders continued beyond ends
+    reference_window_m: float = 6.0  # III-G: half window of the robust local line fit
+    guide_bin_m: float = 10.0  # III-G: along-road bin of the guide and the asphalt extent
+    direction_min_length_m: float = 2.0  # III-D: shorter markings take neighbours' direction
+    direction_radius_m: float = 20.0  # III-D: neighbours a short marking's direction comes from
+    merge_gap_m: float = 2.0  # III-D: collinear fragments closer are one marking
+    merge_lateral_m: float = 0.4  # III-D: lateral limit of that merge
+    absorb_lateral_m: float = 0.4  # III-E: chains on another's line are one stripe
+    link_lateral_m: float = 0.5  # III-D: this near the search line: nearest wins
+    link_max_lateral_m: float = 1.0  # III-D: farther off the search line: never linked
+    seed: int = 0  # III-C/D: seed of every RANSAC draw (reproducible maps)
     # Tuning numbers once module constants of extraction/: all beyond the paper (it gives none).
     # accumulate.py (III-C)
     deskew_grid_ns: int = 1_000_000  # III-C: time grid of the fast de-skew (slerp at its nodes)
@@ -196,19 +200,19 @@ class ExtractionConfig(_Frozen):
 class ExportConfig(_Frozen):
     """Paper III-H."""
 
-    odr_version: str = "1.7"
-    fit_tolerance_m: float = 0.02
-    end_weight: float = 100.0
-    flag_lateral_offset_m: float = 0.2
-    date: str = "2024-01-01T00:00:00"
-    ramp_length_m: float = 150.0
-    ramp_radius_m: float = 300.0
-    ramp_tail_length_m: float = 50.0
-    junction_length_m: float = 20.0
-    taper_length_m: float = 100.0
-    fit_residual_window_m: float = 10.0
-    min_piece_length_m: float = 5.0
-    max_piece_length_m: float = 300.0
+    odr_version: str = "1.7"  # III-H: OpenDRIVE version written (1.6 or 1.7)
+    fit_tolerance_m: float = 0.02  # III-H: paramPoly3 pieces are split until this close
+    end_weight: float = 100.0  # III-H: weight of segment start/end points in the fit
+    flag_lateral_offset_m: float = 0.2  # III-H: joint offset above this is flagged for review
+    date: str = "2024-01-01T00:00:00"  # III-H: header date (fixed: same input, same bytes)
+    ramp_length_m: float = 150.0  # III-H: length of the placeholder ramp road
+    ramp_radius_m: float = 300.0  # III-H: end radius of the ramp spiral
+    ramp_tail_length_m: float = 50.0  # III-H: straight part of the ramp beyond the spiral
+    junction_length_m: float = 20.0  # III-H: length of the junction's connecting roads
+    taper_length_m: float = 100.0  # III-H: a lane count change fades in / out over this
+    fit_residual_window_m: float = 10.0  # III-H: window of the fit residual check
+    min_piece_length_m: float = 5.0  # III-H: shortest paramPoly3 piece
+    max_piece_length_m: float = 300.0  # III-H: longest paramPoly3 piece (and profile knot spacing)
     # Numbers of the export stage that the paper does not give (export/*.py, PlanFitSettings).
     fit_arc_tolerance_m: float = 1e-3  # beyond the paper: III-H max |arc length(p) - p| per piece
     fit_arc_margin: float = 0.9  # beyond the paper: III-H share of it allowed at checked points
@@ -234,8 +238,8 @@ class ExportConfig(_Frozen):
 class EvaluationConfig(_Frozen):
     """Paper IV."""
 
-    sample_step_m: float = 0.5
-    coverage_radius_m: float = 1.0
+    sample_step_m: float = 0.5  # IV: spacing of the points sampled on each reference line
+    coverage_radius_m: float = 1.0  # IV: samples farther from the reference do not count (paper)
 
 
 class Config(_Frozen):
