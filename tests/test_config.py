@@ -45,3 +45,11 @@ def test_a_retired_setting_with_its_only_value_still_loads_and_another_value_doe
     assert dump_config(loads_config(text, where="old.toml")) == dump_config(load_config())
     with pytest.raises(ConfigError, match=r"old.toml: profile.reference_line: Extra inputs"):
         loads_config(text.replace("left_lane_middle", "right_edge"), where="old.toml")
+
+
+def test_the_profile_of_a_country() -> None:
+    from lidar2xodr.config import profile_for_country
+
+    us = profile_for_country("us")
+    assert us is not None and us.name == "us_interstate"
+    assert profile_for_country("FR") is None

@@ -106,7 +106,9 @@ _bag_options = _options(
 )
 #: The configuration of a run.
 _config_options = _options(
-    click.option("--profile", help="Profile name or TOML path (default de_motorway)."),
+    click.option(
+        "--profile", help="Profile name or TOML path (default: the OSM country's profile)."
+    ),
     click.option("--config", "config_path", type=existing_path, help="Config TOML."),
 )
 #: Where the per-segment work runs (pipeline/executor.py).
@@ -164,6 +166,12 @@ def inspect_cmd(
         calib=calib,
         osm=osm_path,
     )
+    if osm_path is not None:
+        from lidar2xodr.io.osm import read_osm
+        from lidar2xodr.pipeline.stages import country_profile
+
+        country, chosen = country_profile(read_osm(osm_path))
+        report["profile"] = {"osm_country": country, "profile": chosen.name if chosen else None}
     if as_json:
         echo_json(report)
         return
@@ -204,6 +212,13 @@ def _echo_inspect(report: dict[str, Any]) -> None:
     ]
     click.echo("")
     echo_table(rows, ("item", "value"))
+    if "profile" in report:
+        choice = report["profile"]
+        click.echo("")
+        click.echo(
+            f"profile: {choice['profile'] or 'none shipped (give --profile)'} "
+            f"(OSM country {choice['osm_country'] or 'unknown'})"
+        )
     if "osm" in report:
         click.echo("")
         tags = ("highway", "ref", "lanes", "oneway", "maxspeed")
@@ -300,7 +315,7 @@ def segment_cmd(
     as_json: bool,
 ) -> None:
     """Cut a drive into OSM-edge segments and store them in a workspace (paper III-B)."""
-    from lidar2xodr.config import load_config
+    from lidar2xodr.config import load_config, names_a_profile
     from lidar2xodr.pipeline import segment_drive
 
     with ProgressReporter() as progress:
@@ -313,6 +328,7 @@ def segment_cmd(
             fix_topic=gnss_topic,
             imu_topic=imu_topic,
             calib=calib,
+            profile_from_osm=profile is None and not names_a_profile(config_path),
             force=force,
             progress=progress,
         )
@@ -410,7 +426,7 @@ def build_cmd(
     as_json: bool,
 ) -> None:
     """Build the OpenDRIVE map of a drive: segment, extract, export (paper Fig. 2)."""
-    from lidar2xodr.config import load_config
+    from lidar2xodr.config import load_config, names_a_profile
     from lidar2xodr.pipeline import build
 
     with ProgressReporter() as progress:
@@ -427,6 +443,7 @@ def build_cmd(
             fix_topic=gnss_topic,
             imu_topic=imu_topic,
             calib=calib,
+            profile_from_osm=profile is None and not names_a_profile(config_path),
             scenario=scenario_out,
             objects_topic=objects_topic,
             min_track_s=min_track_s,
@@ -444,6 +461,7 @@ def echo_run_summary(stats: Any) -> None:
     """The closing summary of a run (paper IV: success rate, processing time)."""
     echo_table(
         [
+            ("profile", stats.profile),
             ("segments", stats.segments),
             (
                 "done / flagged / failed / manual",

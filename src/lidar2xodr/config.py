@@ -270,6 +270,20 @@ def load_profile(name_or_path: str) -> Profile:
     return Profile.model_validate(_parse(text, name_or_path))
 
 
+def profile_for_country(country: str) -> Profile | None:
+    """The shipped profile of an ISO 3166-1 alpha-2 country code, None when none is shipped."""
+    for name in profile_names():
+        profile = load_profile(name)
+        if profile.country == country.upper():
+            return profile
+    return None
+
+
+def names_a_profile(path: Path | None) -> bool:
+    """Whether the config TOML at ``path`` chooses a profile itself (a ``profile`` key)."""
+    return path is not None and "profile" in _parse(_read_text(path), str(path))
+
+
 def load_config(path: Path | None = None, *, profile: str | None = None) -> Config:
     """Defaults, then a config TOML (sections as in :class:`Config`), then ``profile``."""
     text = _read_text(path) if path is not None else ""

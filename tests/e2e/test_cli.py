@@ -44,3 +44,27 @@ def test_build_export_and_scenario_commands(built: Built, tmp_path: Path) -> Non
     assert logic == "../map.xodr"
     result = runner.invoke(main, ["export", str(tmp_path / "nowhere"), "--out", str(out)])
     assert result.exit_code == 2
+
+
+def test_a_us_drive_without_profile_gets_the_us_rules_from_its_osm_country(
+    tmp_path: Path,
+) -> None:
+    """Issue 14 item 4: the profile follows the OSM country; --profile overrides it."""
+    import json
+
+    from lidar2xodr.simulation.simulate import simulate
+
+    sim = tmp_path / "sim"
+    simulate("us_interstate", sim, length_km=0.4, seed=5)
+    runner = CliRunner()
+    inspected = runner.invoke(main, ["inspect", str(sim / "drive"), "--osm", str(sim / "map.osm")])
+    assert inspected.exit_code == 0, inspected.output
+    assert "profile: us_interstate (OSM country US)" in inspected.output
+    chosen = {}
+    for name, extra in (("auto", []), ("forced", ["--profile", "de_motorway"])):
+        out = tmp_path / f"{name}.xodr"
+        args = ["-q", "build", str(sim / "drive"), "--osm", str(sim / "map.osm")]
+        result = runner.invoke(main, [*args, "--out", str(out), "--jobs", "1", "--json", *extra])
+        assert result.exit_code == 0, result.output
+        chosen[name] = json.loads(result.output)["profile"]
+    assert chosen == {"auto": "us_interstate", "forced": "de_motorway"}

@@ -57,6 +57,7 @@ def segment_drive(
     imu_topic: str | None = None,
     odom_topic: str | None = None,
     calib: Path | None = None,
+    profile_from_osm: bool = False,
     force: bool = False,
     progress: Progress | None = None,
 ) -> Workspace:
@@ -65,7 +66,8 @@ def segment_drive(
     Every bag is one recording (a ROS 2 bag folder or a ROS 1 file). The poses are read
     first, map-matched and cut into segments; then the LiDAR of each bag is streamed once
     through the :class:`~lidar2xodr.segmentation.router.SegmentRouter`. An existing
-    workspace built from the same inputs is returned as it is, unless ``force``.
+    workspace built from the same inputs is returned as it is, unless ``force``. With
+    ``profile_from_osm`` the national profile is the one of the OSM country of the drive.
     """
     from lidar2xodr.io.osm import read_osm
 
@@ -73,11 +75,14 @@ def segment_drive(
     if not bags:
         raise InputError("no bag given")
     stamp = inputs.fingerprint(bags, osm, config, topics, calib)
+    stamp["profile_from_osm"] = profile_from_osm
     reused = inputs.reusable(workspace, stamp, force=force)
     if reused is not None:
         log.info("%s: segments already built from the same inputs", workspace)
         return reused
     network = read_osm(osm, highway_classes=config.profile.road_classes)
+    if profile_from_osm:
+        config = stages.with_country_profile(config, network)
     read = [inputs.read_poses(bag, topics, calib) for bag in bags]
     read.sort(key=lambda b: int(b.trajectory.time_ns[0]) if len(b.trajectory) else 0)
     frame = inputs.frame_of(read)
@@ -137,6 +142,7 @@ def build(
     fix_topic: str | None = None,
     imu_topic: str | None = None,
     calib: Path | None = None,
+    profile_from_osm: bool = False,
     scenario: Path | None = None,
     objects_topic: str | None = None,
     min_track_s: float = 2.0,
@@ -144,7 +150,8 @@ def build(
     progress: Progress | None = None,
 ) -> RunStats:
     """The main job, Fig. 2 of the paper: segment -> extract every segment -> reconcile ->
-    export. Run statistics go to ``run_stats.json`` in the workspace."""
+    export. Run statistics go to ``run_stats.json`` in the workspace. ``profile_from_osm``:
+    see :func:`segment_drive`."""
     times: dict[str, float] = {}
     clock = time.perf_counter()
     store = segment_drive(
@@ -156,6 +163,7 @@ def build(
         fix_topic=fix_topic,
         imu_topic=imu_topic,
         calib=calib,
+        profile_from_osm=profile_from_osm,
         force=force,
         progress=progress,
     )

@@ -5,9 +5,11 @@ themselves take plain keyword arguments or their own config section.
 
 from __future__ import annotations
 
+import logging
+from collections import Counter
 from collections.abc import Mapping, Sequence
 
-from lidar2xodr.config import Config
+from lidar2xodr.config import Config, Profile, profile_for_country
 from lidar2xodr.export import ExportReport, export_map
 from lidar2xodr.extraction import extract_segment
 from lidar2xodr.geo import LocalFrame
@@ -24,6 +26,33 @@ from lidar2xodr.model.opendrive import OpenDrive
 from lidar2xodr.reconcile import second_pass
 from lidar2xodr.segmentation.matching import MatchResult, match_trajectory
 from lidar2xodr.segmentation.segments import MatchedDrive, build_segments
+
+log = logging.getLogger(__name__)
+
+
+def country_profile(network: OsmNetwork) -> tuple[str, Profile | None]:
+    """The OSM country of the network's edges (the most common; "" when none) and its
+    shipped profile (None when none is shipped)."""
+    countries = Counter(edge.country for edge in network.edges if edge.country)
+    if not countries:
+        return "", None
+    country = max(sorted(countries), key=lambda c: countries[c])
+    return country, profile_for_country(country)
+
+
+def with_country_profile(config: Config, network: OsmNetwork) -> Config:
+    """The config with the shipped profile of the OSM country of the drive (the national
+    rules of III-F / III-G); unchanged, with a warning, when none is shipped for it."""
+    country, profile = country_profile(network)
+    if profile is None:
+        log.warning(
+            "no profile is shipped for OSM country %r; using %s (give --profile)",
+            country,
+            config.profile.name,
+        )
+        return config
+    log.info("profile %s (OSM country %s)", profile.name, country)
+    return config.model_copy(update={"profile": profile})
 
 
 def match_poses(

@@ -32,6 +32,7 @@ class RunStats:
     peak_memory_mb: float
     failed_reasons: Mapping[str, str]
     flagged_reasons: Mapping[str, tuple[str, ...]]
+    profile: str = ""
 
     @property
     def success_rate(self) -> float:
@@ -87,6 +88,7 @@ def run_stats(workspace: Workspace, report: ExportReport, times: Mapping[str, fl
             for k, r in manifest.items()
             if r.status is SegmentStatus.FLAGGED
         },
+        profile=workspace.config.profile.name,
     )
 
 
