@@ -52,7 +52,7 @@ class SimulationResult:
 
 
 def simulate(
-    scenario_name: str,
+    scenario_name: str | Scenario,
     out_dir: Path,
     *,
     seed: int | None = None,
@@ -64,10 +64,18 @@ def simulate(
 ) -> SimulationResult:
     """Simulate the named scenario into ``out_dir`` (replaced if it holds a former output).
 
-    ``progress`` is called with the finished fraction (0-1). Raises :class:`InputError` for an
-    unknown scenario or sensor, a bad length, or an ``out_dir`` that is not ours to replace.
+    A resolved :class:`Scenario` (from :func:`get_scenario`, then varied: lanes, ego lane,
+    lane changes) is simulated as it is; ``seed``, ``length_km`` and ``sensor`` apply to a
+    name only. ``progress`` is called with the finished fraction (0-1). Raises
+    :class:`InputError` for an unknown scenario or sensor, a bad length, or an ``out_dir``
+    that is not ours to replace.
     """
-    scenario = get_scenario(scenario_name, seed=seed, length_km=length_km, sensor=sensor)
+    if isinstance(scenario_name, Scenario):
+        if (seed, length_km, sensor) != (None, None, None):
+            raise InputError("seed, length_km and sensor apply to a scenario name only")
+        scenario = scenario_name
+    else:
+        scenario = get_scenario(scenario_name, seed=seed, length_km=length_km, sensor=sensor)
     out_dir = Path(out_dir)
     _check_target(out_dir)
     report = progress or (lambda _f: None)

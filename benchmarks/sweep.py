@@ -1,0 +1,193 @@
+"""Seed sweep: many random simulated drives, judged by their worst metre (issue 14 item 6).
+
+Every drive is a simulator scenario with a random road seed, a random length (3-5 km), a
+random ego lane and random lane changes (and, for the worn/busy road, a random lane count).
+Each is built like a user would (``build``, default pool, profile from the OSM country) and
+compared with the simulator's exact truth over ALL samples of our reference lines (no 1 m
+cut): RMSE, p99, max, metres more than 0.5 m and more than 1 m off, beside the paper's 1 m
+protocol. One JSON line per drive goes to ``OUT/drives.jsonl`` (a rerun skips drives done);
+the distribution goes to ``--results`` (markdown, with the commit it ran on).
+
+    python benchmarks/sweep.py --km 100 --out /tmp/sweep --results benchmarks/results/sweep.md
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import subprocess
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from lidar2xodr.config import load_config
+from lidar2xodr.evaluation.metrics import evaluate_maps, evaluation_samples
+from lidar2xodr.io.opendrive import read_opendrive
+from lidar2xodr.pipeline import build
+from lidar2xodr.simulation.scenarios import Scenario, get_scenario
+from lidar2xodr.simulation.simulate import simulate
+
+#: Scenarios of the sweep; those with good GNSS are held to the issue's floors.
+SCENARIOS = ("gentle", "curvy", "ramps", "worn_busy", "us_interstate", "degraded_gnss")
+GOOD_GNSS = frozenset(SCENARIOS) - {"degraded_gnss"}
+STEP_M = 0.5
+
+
+def drive_plan(index: int, master_seed: int) -> Scenario:
+    """The ``index``-th drive of the sweep: a scenario varied by its own random draws."""
+    rng = np.random.default_rng([master_seed, index])
+    name = SCENARIOS[index % len(SCENARIOS)]
+    length_km = float(np.round(rng.uniform(3.0, 5.0), 1))
+    base = get_scenario(name, seed=int(rng.integers(1, 1_000_000)), length_km=length_km)
+    road = base.road
+    if name == "worn_busy":
+        road = replace(road, lanes=int(rng.integers(3, 5)))
+    lanes = road.lanes
+    start = int(rng.integers(1, lanes + 1))
+    changes = []
+    lane = start
+    last_m = -np.inf
+    for fraction in sorted(rng.uniform(0.15, 0.85, size=int(rng.integers(0, 3)))):
+        target = int(np.clip(lane + rng.choice([-1, 1]), 1, lanes))
+        if target != lane and float(fraction) * road.length_m - last_m > 500.0:
+            last_m = float(fraction) * road.length_m
+            changes.append((float(fraction) * road.length_m, target))
+            lane = target
+    drive = replace(base.drive, start_lane=start, lane_changes=tuple(changes))
+    return replace(base, road=road, drive=drive)
+
+
+def judge(xodr: Path, truth: Path) -> dict[str, Any]:
+    """Figures over all points and the paper's 1 m protocol."""
+    cand, ref = read_opendrive(xodr), read_opendrive(truth)
+    paper = evaluate_maps(cand, ref, step_m=STEP_M)
+    d = evaluation_samples(cand, ref, step_m=STEP_M).distance_m
+    return {
+        "paper_rmse_m": paper.rmse_m,
+        "coverage": paper.coverage,
+        "lane_border_rmse_m": paper.lane_border_rmse_m,
+        "rmse_all_m": float(np.sqrt(np.mean(d**2))),
+        "p99_m": float(np.percentile(d, 99)),
+        "max_m": float(d.max()),
+        "over_0_5_m": float(STEP_M * np.count_nonzero(d > 0.5)),
+        "over_1_m": float(STEP_M * np.count_nonzero(d > 1.0)),
+        "length_m": float(STEP_M * d.size),
+    }
+
+
+def run_drive(index: int, master_seed: int, out: Path, jobs: int | None) -> dict[str, Any]:
+    scenario = drive_plan(index, master_seed)
+    folder = out / f"drive{index:03d}-{scenario.name}"
+    sim = folder / "sim"
+    start = time.perf_counter()
+    if not (sim / "map.osm").exists():
+        simulate(scenario, sim)
+    sim_s = time.perf_counter() - start
+    stats = build(
+        [sim / "drive"],
+        sim / "map.osm",
+        folder / "map.xodr",
+        workspace=folder / "ws",
+        config=load_config(),
+        jobs=jobs,
+        profile_from_osm=True,
+        force=True,
+    )
+    figures = judge(folder / "map.xodr", sim / "ground_truth.xodr")
+    return {
+        "index": index,
+        "scenario": scenario.name,
+        "road_seed": scenario.road.seed,
+        "km": scenario.road.length_m / 1000,
+        "lanes": scenario.road.lanes,
+        "start_lane": scenario.drive.start_lane,
+        "lane_changes": [list(c) for c in scenario.drive.lane_changes],
+        "profile": stats.profile,
+        "segments": stats.segments,
+        "failed": stats.failed,
+        "flagged": stats.flagged,
+        "success_rate": stats.success_rate,
+        "simulate_s": sim_s,
+        "build_s": stats.processing_time_s,
+        **figures,
+    }
+
+
+def summary(rows: list[dict[str, Any]], commit: str) -> str:
+    """The distribution as markdown: per drive, then quantiles, then the floors."""
+    keys = ("rmse_all_m", "max_m", "over_0_5_m", "over_1_m", "paper_rmse_m", "lane_border_rmse_m")
+    lines = [
+        "# Seed sweep (issue 14 item 6)",
+        "",
+        f"Commit `{commit}`, {platform.machine()}, {len(rows)} drives, "
+        f"{sum(r['km'] for r in rows):.1f} km; `python benchmarks/sweep.py` (see its docstring).",
+        "All-points figures: every 0.5 m sample of our reference lines against the exact truth,",
+        "no 1 m cut; `paper_rmse_m` is the paper's protocol (samples within 1 m only).",
+        "",
+        "| drive | scenario | km | lanes | ego lane | changes | " + " | ".join(keys) + " |",
+        "| --- | --- | ---: | ---: | ---: | ---: | " + " | ".join("---:" for _ in keys) + " |",
+    ]
+    for r in rows:
+        values = " | ".join(f"{r[k]:.3f}" if r[k] == r[k] else "n/a" for k in keys)
+        lines.append(
+            f"| {r['index']} | {r['scenario']} | {r['km']:.1f} | {r['lanes']} | "
+            f"{r['start_lane']} | {len(r['lane_changes'])} | {values} |"
+        )
+    lines += ["", "| figure | min | median | p90 | max |", "| --- | ---: | ---: | ---: | ---: |"]
+    for k in keys:
+        v = np.array([r[k] for r in rows], dtype=float)
+        v = v[np.isfinite(v)]
+        if v.size:
+            q = np.percentile(v, [0, 50, 90, 100])
+            lines.append(f"| {k} | " + " | ".join(f"{x:.3f}" for x in q) + " |")
+    good = [r for r in rows if r["scenario"] in GOOD_GNSS]
+    lines += [
+        "",
+        f"Floors on the {len(good)} drives with good GNSS: metres more than 0.5 m off "
+        f"{sum(r['over_0_5_m'] for r in good):.1f} (floor 0); drives with RMSE over all points "
+        f"above 0.05 m: {sum(r['rmse_all_m'] > 0.05 for r in good)} (floor 0).",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--km", type=float, default=100.0, help="Total length of the sweep.")
+    parser.add_argument("--seed", type=int, default=0, help="Master seed of the drive plans.")
+    parser.add_argument("--out", type=Path, required=True, help="Folder for drives and maps.")
+    parser.add_argument("--jobs", type=int, help="Workers of each build (default: all cores).")
+    parser.add_argument("--results", type=Path, help="Markdown summary to write.")
+    args = parser.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    log_path = args.out / "drives.jsonl"
+    done = {}
+    if log_path.exists():
+        done = {r["index"]: r for r in map(json.loads, log_path.read_text().splitlines())}
+    rows, km, index = [], 0.0, 0
+    while km < args.km:
+        row = done.get(index)
+        if row is None:
+            row = run_drive(index, args.seed, args.out, args.jobs)
+            with log_path.open("a", encoding="utf-8") as log:
+                log.write(json.dumps(row) + "\n")
+        print(
+            f"{index:3d} {row['scenario']:14s} {row['km']:.1f} km rmse_all {row['rmse_all_m']:.3f}"
+            f" max {row['max_m']:.2f} >0.5 m {row['over_0_5_m']:.0f} m",
+            flush=True,
+        )
+        rows.append(row)
+        km += row["km"]
+        index += 1
+    if args.results is not None:
+        commit = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=False
+        ).stdout.strip()
+        args.results.write_text(summary(rows, commit or "unknown"), encoding="utf-8")
+
+
+if __name__ == "__main__":
+    main()
