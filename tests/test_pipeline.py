@@ -240,7 +240,12 @@ def test_extract_task_runs_extraction_and_writes_the_result(
     ws = copy_of(built, tmp_path)
 
     def fake(
-        data: object, *, profile: object, params: object, neighbours: object = ()
+        data: object,
+        *,
+        profile: object,
+        params: object,
+        neighbours: object = (),
+        border_shift: int = 0,
     ) -> SegmentResult:
         segment_id = data.segment.id  # type: ignore[attr-defined]
         if segment_id.startswith("w5"):

@@ -197,6 +197,19 @@ class ExtractionConfig(_Frozen):
     max_off_road_share: float = 0.5  # III-G: a segment with more of its reference line off fails
 
 
+class ReconcileConfig(_Frozen):
+    """Reconciliation across segments (issue 14, beyond the paper): reconcile/lanes.py."""
+
+    joint_lanes: bool = True  # decide every chain's lane indices jointly (False: per segment)
+    max_shift: int = 2  # lanes by which the chain may move a segment's own assignment
+    joint_sigma_m: float = 0.25  # lateral offset at a joint that costs one point
+    joint_cap: float = 40.0  # most a joint can cost (a disagreement of unknown cause)
+    lane_change_cap: float = 6.0  # most a joint costs where the OSM lane count changes there
+    shift_weight: float = 1.0  # cost per III-G score point a shift loses in the segment
+    unknown_shift_cost: float = 20.0  # cost per lane where the segment reports no shift cost
+    heading_points: int = 5  # reference points of the end direction at a joint
+
+
 class ExportConfig(_Frozen):
     """Paper III-H."""
 
@@ -246,6 +259,7 @@ class Config(_Frozen):
     profile: Profile
     segmentation: SegmentationConfig = SegmentationConfig()
     extraction: ExtractionConfig = ExtractionConfig()
+    reconcile: ReconcileConfig = ReconcileConfig()
     export: ExportConfig = ExportConfig()
     evaluation: EvaluationConfig = EvaluationConfig()
 

@@ -37,7 +37,7 @@ from lidar2xodr.model import (
     Segment,
     SegmentResult,
     SegmentStatus,
-    successor_runs,
+    segment_runs,
 )
 
 log = logging.getLogger(__name__)
@@ -109,7 +109,7 @@ def stitch_segments(
         by_id.pop(sid, None)
     flags: dict[str, list[str]] = defaultdict(list)
     chains: list[Chain] = []
-    for run in _runs(segments):
+    for run in segment_runs(segments):
         if not any(seg.id in by_id for seg in run):
             log.warning("chain of %d segments without any result left out", len(run))
             continue
@@ -139,43 +139,6 @@ def stitch_segments(
 
 def _usable(result: SegmentResult) -> bool:
     return result.status != SegmentStatus.FAILED and len(result.reference_m) >= _MIN_POINTS
-
-
-# --------------------------------------------------------------------------- ordering
-def _way_order(segments: Sequence[Segment]) -> dict[tuple[int, bool], list[Segment]]:
-    """Segments per directed way, along the way in driving direction."""
-    groups: dict[tuple[int, bool], list[Segment]] = defaultdict(list)
-    for seg in segments:
-        groups[(seg.edge.way_id, seg.edge.forward)].append(seg)
-    for (_, forward), group in groups.items():
-        group.sort(key=lambda s: (s.edge.index if forward else -s.edge.index, s.id))
-    return groups
-
-
-def _runs(segments: Sequence[Segment]) -> list[list[Segment]]:
-    """Maximal runs of segments whose edges follow each other through shared nodes."""
-    parts: list[list[Segment]] = []
-    for group in _way_order(segments).values():
-        part = [group[0]]
-        for seg in group[1:]:
-            if seg.edge.from_node == part[-1].edge.to_node:
-                part.append(seg)
-            else:
-                parts.append(part)
-                part = [seg]
-        parts.append(part)
-    starts: dict[int, list[int]] = defaultdict(list)
-    for k, part in enumerate(parts):
-        starts[part[0].edge.from_node].append(k)
-    has_pred = set()
-    nxt: dict[int, int] = {}
-    for k, part in enumerate(parts):
-        cands = [j for j in starts.get(part[-1].edge.to_node, []) if j != k]
-        cands = [j for j in cands if not parts[j][0].edge.is_link or part[-1].edge.is_link]
-        if len(cands) == 1 and cands[0] not in has_pred:
-            nxt[k] = cands[0]
-            has_pred.add(cands[0])
-    return [[seg for j in run for seg in parts[j]] for run in successor_runs(len(parts), nxt)]
 
 
 # --------------------------------------------------------------------------- stitching

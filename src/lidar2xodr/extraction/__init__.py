@@ -37,6 +37,7 @@ from lidar2xodr.errors import SegmentError
 from lidar2xodr.extraction import steps
 from lidar2xodr.extraction.accumulate import vehicle_track
 from lidar2xodr.extraction.classify import resolve_by_rules
+from lidar2xodr.extraction.lane_matching import SHIFTS
 from lidar2xodr.extraction.linking import markings_centres, paint_width
 from lidar2xodr.model import (
     FloatArray,
@@ -89,9 +90,16 @@ def extract_segment(
     profile: Profile,
     params: ExtractionConfig,
     neighbours: Sequence[SegmentResult] = (),
+    border_shift: int = 0,
 ) -> SegmentResult:
-    """Stripes, lane borders and the dense reference line of one segment (map frame)."""
-    return run_extraction(data, profile=profile, params=params, neighbours=neighbours)[0]
+    """Stripes, lane borders and the dense reference line of one segment (map frame).
+
+    ``border_shift``: lanes by which the chain's joint assignment moves this segment's own
+    best border assignment (:mod:`lidar2xodr.reconcile.lanes`); 0 in the first pass.
+    """
+    return run_extraction(
+        data, profile=profile, params=params, neighbours=neighbours, border_shift=border_shift
+    )[0]
 
 
 def run_extraction(
@@ -100,6 +108,7 @@ def run_extraction(
     profile: Profile,
     params: ExtractionConfig,
     neighbours: Sequence[SegmentResult] = (),
+    border_shift: int = 0,
 ) -> tuple[SegmentResult, ExtractionTrace]:
     """:func:`extract_segment` plus the intermediate results."""
     sid = data.segment.id
@@ -132,6 +141,7 @@ def run_extraction(
             neighbours=neighbours,
             profile=profile,
             params=params,
+            border_shift=border_shift,
         )
         measured, line = steps.reference_line(
             first,
@@ -167,6 +177,12 @@ def run_extraction(
         "off_road_share": off_road,
         "used_neighbours": int(match.used_neighbours),
         "lanes": match.lanes,
+        "border_shift": border_shift,
+        **{  # a shift no placement of the stripes allows is left out
+            f"lane_shift_cost_{k:+d}": c
+            for k, c in zip(SHIFTS, match.shift_costs, strict=False)
+            if c is not None
+        },
         **timer.times,
     }
     origin = data.segment.origin

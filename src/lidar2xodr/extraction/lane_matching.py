@@ -49,6 +49,7 @@ class LaneMatch:
     lanes: int
     reason: str
     used_neighbours: bool
+    shift_costs: tuple[float | None, ...] = ()
 
 
 def match_lanes(
@@ -76,6 +77,7 @@ def match_lanes(
     margin: float,
     ground_margin_m: float,
     scores: BorderScores,
+    shift: int = 0,
 ) -> LaneMatch:
     """Border index of every stripe (chain of markings) and the lane count.
 
@@ -122,6 +124,7 @@ def match_lanes(
         margin=margin,
         ground_margin_m=ground_margin_m,
         scores=scores,
+        shift=shift,
     )
     stripe_borders: list[int | None] = [None] * len(chains)
     for group, border in zip(groups, assignment.borders, strict=True):
@@ -132,6 +135,7 @@ def match_lanes(
         assignment.lanes,
         assignment.reason,
         any(v is not None for v in votes),
+        assignment.shift_costs,
     )
 
 
@@ -274,6 +278,8 @@ class Assignment:
     score: float
     ambiguous: bool
     reason: str
+    #: score lost by moving every border index by k, for k in SHIFTS (None: impossible)
+    shift_costs: tuple[float | None, ...] = ()
 
 
 def _group_score(
@@ -370,11 +376,15 @@ def assign_borders(
     margin: float,
     ground_margin_m: float,
     scores: BorderScores,
+    shift: int = 0,
 ) -> Assignment:
     """Best placement of the lane-border grid on the groups (see the module docstring).
 
     ``ground_extent_m``: leftmost and rightmost asphalt (:func:`ground_extent`), an edge
     placed more than ``ground_margin_m`` beyond it is penalised; ``scores``: the points.
+    ``shift``: the joint assignment of the chain (:mod:`lidar2xodr.reconcile.lanes`) moved
+    this segment's borders by that many lanes: the best placement so moved is returned.
+    ``shift_costs``: what each shift in :data:`SHIFTS` would cost this segment's evidence.
     """
     counts = [lanes] if lanes is not None else list(range(1, max_lanes + 1))
     candidates: list[tuple[float, int, tuple[int | None, ...]]] = []
@@ -404,6 +414,9 @@ def assign_borders(
         candidates.append((score, n, borders))
     candidates.sort(key=lambda c: -c[0])
     best_score, best_n, best = candidates[0]
+    if shift:
+        return _shifted(candidates, shift)
+    costs = tuple(_shift_cost(candidates, candidates[0], k) for k in SHIFTS)
     rival = next((c for c in candidates[1:] if c[2] != best or c[1] != best_n), None)
     reason = ""
     if all(b is None for b in best):
@@ -413,7 +426,39 @@ def assign_borders(
             f"border assignment {_fmt(best)} ({best_n} lanes, score {best_score:.1f}) vs "
             f"{_fmt(rival[2])} ({rival[1]} lanes, score {rival[0]:.1f})"
         )
-    return Assignment(best, best_n, best_score, bool(reason), reason)
+    return Assignment(best, best_n, best_score, bool(reason), reason, costs)
+
+
+#: Lane shifts whose cost every assignment reports (for the joint assignment of a chain).
+SHIFTS = (-2, -1, 1, 2)
+
+_Candidate = tuple[float, int, tuple[int | None, ...]]
+
+
+def _moved(candidate: _Candidate, best: _Candidate, k: int) -> bool:
+    """Whether ``candidate`` is ``best`` with every border index moved by ``k``."""
+    pairs = [(a, b) for a, b in zip(candidate[2], best[2], strict=True) if b is not None]
+    return candidate[1] == best[1] and bool(pairs) and all(a == b + k for a, b in pairs)
+
+
+def _shift_cost(candidates: Sequence[_Candidate], base: _Candidate, k: int) -> float | None:
+    """Score lost against ``base`` by the best candidate whose borders are ``base``'s moved
+    by ``k`` (candidates sorted best first); None when no placement is so moved."""
+    moved = next((c for c in candidates if _moved(c, base, k)), None)
+    return None if moved is None else float(base[0] - moved[0])
+
+
+def _shifted(candidates: Sequence[_Candidate], k: int) -> Assignment:
+    """The best candidate moved by ``k`` lanes, as the chain's joint assignment decided;
+    its shift costs are relative to it."""
+    best = candidates[0]
+    moved = next((c for c in candidates if _moved(c, best, k)), None)
+    if moved is None:
+        costs = tuple(_shift_cost(candidates, best, j) for j in SHIFTS)
+        reason = f"the chain's lane shift {k:+d} does not fit this segment's stripes"
+        return Assignment(best[2], best[1], best[0], True, reason, costs)
+    costs = tuple(_shift_cost(candidates, moved, j) for j in SHIFTS)
+    return Assignment(moved[2], moved[1], moved[0], False, "", costs)
 
 
 def _fmt(borders: Sequence[int | None]) -> str:

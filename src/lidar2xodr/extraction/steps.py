@@ -289,9 +289,11 @@ def lanes(
     neighbours: Sequence[SegmentResult],
     profile: Profile,
     params: ExtractionConfig,
+    border_shift: int,
 ) -> LaneMatch:
     """Step 8b: stripes matched to lane borders with the OSM lane count, the profile's rules
-    and the neighbours' borders (:func:`.lane_matching.match_lanes`)."""
+    and the neighbours' borders (:func:`.lane_matching.match_lanes`), moved by
+    ``border_shift`` lanes where the chain's joint assignment says so."""
     rules = profile.lanes
     return match_lanes(
         first,
@@ -333,6 +335,7 @@ def lanes(
             no_ground=params.score_no_ground,
             per_lane=params.score_per_lane,
         ),
+        shift=border_shift,
     )
 
 

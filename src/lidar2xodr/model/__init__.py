@@ -15,7 +15,8 @@ Frames:
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections import defaultdict
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from enum import StrEnum
 from typing import Literal
@@ -397,3 +398,42 @@ class SegmentResult:
     quality: Mapping[str, float | int | str]
     status: SegmentStatus = SegmentStatus.DONE
     reason: str = ""
+
+
+# --------------------------------------------------------------------------- chains
+def _way_order(segments: Sequence[Segment]) -> dict[tuple[int, bool], list[Segment]]:
+    """Segments per directed way, along the way in driving direction."""
+    groups: dict[tuple[int, bool], list[Segment]] = defaultdict(list)
+    for seg in segments:
+        groups[(seg.edge.way_id, seg.edge.forward)].append(seg)
+    for (_, forward), group in groups.items():
+        group.sort(key=lambda s: (s.edge.index if forward else -s.edge.index, s.id))
+    return groups
+
+
+def segment_runs(segments: Sequence[Segment]) -> list[list[Segment]]:
+    """Maximal runs of segments whose edges follow each other through shared nodes: per
+    directed way along the way, then ways joined where exactly one continues another
+    (a carriageway is not continued by a link). The chains of paper III-H."""
+    parts: list[list[Segment]] = []
+    for group in _way_order(segments).values():
+        part = [group[0]]
+        for seg in group[1:]:
+            if seg.edge.from_node == part[-1].edge.to_node:
+                part.append(seg)
+            else:
+                parts.append(part)
+                part = [seg]
+        parts.append(part)
+    starts: dict[int, list[int]] = defaultdict(list)
+    for k, part in enumerate(parts):
+        starts[part[0].edge.from_node].append(k)
+    has_pred = set()
+    nxt: dict[int, int] = {}
+    for k, part in enumerate(parts):
+        cands = [j for j in starts.get(part[-1].edge.to_node, []) if j != k]
+        cands = [j for j in cands if not parts[j][0].edge.is_link or part[-1].edge.is_link]
+        if len(cands) == 1 and cands[0] not in has_pred:
+            nxt[k] = cands[0]
+            has_pred.add(cands[0])
+    return [[seg for j in run for seg in parts[j]] for run in successor_runs(len(parts), nxt)]

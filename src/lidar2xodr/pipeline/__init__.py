@@ -208,10 +208,12 @@ def _reconcile(workspace: Workspace) -> list[str]:
     """The segments :mod:`lidar2xodr.reconcile` sends to the second pass, decided from the
     first-pass results alone (each segment and result read once: a drive has thousands)."""
     ids = workspace.segment_ids()
-    edges = {i: workspace.read_segment(i).edge for i in ids}
+    segments = [workspace.read_segment(i) for i in ids]
     results = {i: workspace.read_result(i, first_pass=True) for i in ids}
     statuses = {i: r.status for i, r in workspace.manifest().items()}
-    return stages.reconcile(statuses, edges, results, config=workspace.config)
+    retry, shifts = stages.reconcile(statuses, segments, results, config=workspace.config)
+    workspace.write_lane_shifts(shifts)
+    return retry
 
 
 def export_workspace(

@@ -136,7 +136,7 @@ def _dask_client(
             threads_per_worker=1,
             processes=True,
             host="127.0.0.1",
-            dashboard_address=None,
+            dashboard_address=":0",  # any free port: two runs side by side never collide
         ) as cluster,
         client_cls(cluster) as client,
     ):

@@ -14,7 +14,6 @@ from lidar2xodr.export import ExportReport, export_map
 from lidar2xodr.extraction import extract_segment
 from lidar2xodr.geo import LocalFrame
 from lidar2xodr.model import (
-    OsmEdge,
     OsmNetwork,
     PoseSeries,
     Segment,
@@ -24,6 +23,7 @@ from lidar2xodr.model import (
 )
 from lidar2xodr.model.opendrive import OpenDrive
 from lidar2xodr.reconcile import second_pass
+from lidar2xodr.reconcile.lanes import JointLaneParams, joint_lane_shifts
 from lidar2xodr.segmentation.matching import MatchResult, match_trajectory
 from lidar2xodr.segmentation.segments import MatchedDrive, build_segments
 
@@ -97,24 +97,61 @@ def cut_segments(
 
 
 def extract(
-    data: SegmentData, *, config: Config, neighbours: Sequence[SegmentResult] = ()
+    data: SegmentData,
+    *,
+    config: Config,
+    neighbours: Sequence[SegmentResult] = (),
+    border_shift: int = 0,
 ) -> SegmentResult:
-    """Paper III-C to III-G for one segment."""
+    """Paper III-C to III-G for one segment (``border_shift``: see :func:`reconcile`)."""
     return extract_segment(
-        data, profile=config.profile, params=config.extraction, neighbours=neighbours
+        data,
+        profile=config.profile,
+        params=config.extraction,
+        neighbours=neighbours,
+        border_shift=border_shift,
     )
 
 
 def reconcile(
     statuses: Mapping[str, SegmentStatus],
-    edges: Mapping[str, OsmEdge],
+    segments: Sequence[Segment],
     results: Mapping[str, SegmentResult | None],
     *,
     config: Config,
-) -> list[str]:
-    """The segments that get a second pass with their neighbours (half a lane off)."""
+) -> tuple[list[str], dict[str, int]]:
+    """The segments that get a second pass (in time order), and for those the joint
+    assignment of their chain moves the lane shift of their own best assignment that the
+    second pass applies (:func:`lidar2xodr.reconcile.lanes.joint_lane_shifts`)."""
+    params = config.reconcile
+    edges = {s.id: s.edge for s in segments}
     half_lane_m = config.profile.lanes.lane_width_m / 2
-    return second_pass(statuses, edges, results, min_offset_m=half_lane_m)
+    retry = second_pass(statuses, edges, results, min_offset_m=half_lane_m)
+    shifts: dict[str, int] = {}
+    if params.joint_lanes:
+        decisions = joint_lane_shifts(
+            segments,
+            results,
+            params=JointLaneParams(
+                lane_width_m=config.profile.lanes.lane_width_m,
+                max_shift=params.max_shift,
+                joint_sigma_m=params.joint_sigma_m,
+                joint_cap=params.joint_cap,
+                lane_change_cap=params.lane_change_cap,
+                shift_weight=params.shift_weight,
+                unknown_shift_cost=params.unknown_shift_cost,
+                heading_points=params.heading_points,
+            ),
+        )
+        for d in decisions:  # absolute: the first pass may have been moved already
+            result = results[d.segment_id]
+            done = result.quality.get("border_shift", 0) if result is not None else 0
+            shifts[d.segment_id] = d.shift + (done if isinstance(done, int) else 0)
+        for d in decisions:
+            log.info("%s: the chain moves its lanes by %+d (cost %.1f saved)", d.segment_id,
+                     d.shift, d.gain)  # fmt: skip
+    chosen = set(retry) | set(shifts)
+    return [s for s in statuses if s in chosen], shifts
 
 
 def export(

@@ -9,6 +9,7 @@ records it as failed with that reason). Top-level functions, so they pickle to a
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping
 
 from lidar2xodr.model import SegmentResult, SegmentStatus
 from lidar2xodr.pipeline import stages
@@ -24,7 +25,8 @@ def extract_task(workspace_path: str, segment_id: str) -> SegmentOutcome:
 
 def neighbour_task(workspace_path: str, segment_id: str) -> SegmentOutcome:
     """Second pass (:mod:`lidar2xodr.reconcile`): extract again with the first-pass results
-    of the segment's neighbours, whose borders vote for its stripes' border indices.
+    of the segment's neighbours, whose borders vote for its stripes' border indices, and
+    with the lane shift the joint assignment of its chain decided.
 
     Only first-pass results are read and the result goes beside the segment's first one, so
     the outcome does not depend on which other second-pass tasks have finished (STYLE.md 13).
@@ -35,21 +37,34 @@ def neighbour_task(workspace_path: str, segment_id: str) -> SegmentOutcome:
 def _extract(workspace_path: str, segment_id: str, *, with_neighbours: bool) -> SegmentOutcome:
     start_s = time.perf_counter()
     workspace = Workspace.open(workspace_path)
-    neighbours = _neighbour_results(workspace, segment_id) if with_neighbours else []
+    shifts = workspace.lane_shifts() if with_neighbours else {}
+    moved = segment_id in shifts  # its lanes are the chain's decision, not its neighbours'
+    neighbours = (
+        _neighbour_results(workspace, segment_id, shifts) if with_neighbours and not moved else []
+    )
     data = workspace.read_segment_data(segment_id)
-    result = stages.extract(data, config=workspace.config, neighbours=neighbours)
+    shift = shifts.get(segment_id, 0)
+    result = stages.extract(
+        data, config=workspace.config, neighbours=neighbours, border_shift=shift
+    )
     workspace.write_result(result, second_pass=with_neighbours)
     flags = (result.reason,) if result.status is SegmentStatus.FLAGGED and result.reason else ()
+    if moved:
+        flags = (*flags, f"lane index from the joint assignment of its chain (shift {shift:+d})")
     return SegmentOutcome(
         result.status, result.reason, time.perf_counter() - start_s, dict(result.quality), flags
     )
 
 
-def _neighbour_results(workspace: Workspace, segment_id: str) -> list[SegmentResult]:
+def _neighbour_results(
+    workspace: Workspace, segment_id: str, shifts: Mapping[str, int]
+) -> list[SegmentResult]:
+    """The first-pass results of the segment's neighbours, but those the joint assignment
+    moves (their first-pass borders would vote for the wrong lane)."""
     ids = workspace.segment_ids()
     edges = {i: workspace.read_segment(i).edge for i in ids}
     return [
         result
         for other in neighbours_of(segment_id, ids, edges)
-        if usable(result := workspace.read_result(other, first_pass=True))
+        if other not in shifts and usable(result := workspace.read_result(other, first_pass=True))
     ]

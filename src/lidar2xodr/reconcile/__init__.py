@@ -6,6 +6,9 @@ lane, is extracted again with its neighbours' results (their borders vote for th
 index of every stripe that continues theirs). This module decides which segments get that
 second pass and who their neighbours are, from the segments' OSM edges and first results
 alone (no files: the conductor reads the workspace and hands the values over).
+
+:mod:`.lanes` decides the lane index of every segment of a chain jointly; a segment it
+moves gets the second pass too, with the shift.
 """
 
 from __future__ import annotations

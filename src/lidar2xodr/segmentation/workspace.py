@@ -23,6 +23,7 @@ Layout::
     DIR/results/<id>.json     the SegmentResult (scalars, stripes) ...
     DIR/results/<id>.npz      ... and its arrays
     DIR/results/<id>.second.* the segment's second-pass result, where it has one
+    DIR/reconcile.json        lane shifts of the joint assignment (reconcile/lanes.py)
 
 Arrays go into uncompressed ``.npz`` archives written with a fixed zip timestamp, so equal
 data gives byte-equal files (``benchmarks/bench_segment.py`` measured the alternatives).
@@ -172,7 +173,7 @@ class Workspace:
         """A new, empty workspace in ``path`` (a folder or fsspec URL, created if missing).
 
         An existing workspace there is an error unless ``overwrite``; then its segments,
-        results and manifest are removed (nothing else in the folder is touched).
+        results, manifest and lane shifts are removed (nothing else in the folder is touched).
         """
         at = _Location.of(path)
         if at.fs.exists(at.file("workspace.json")):
@@ -181,6 +182,7 @@ class Workspace:
             for sub in ("segments", "results"):
                 _remove(at, sub, recursive=True)
             _remove(at, "manifest.json")
+            _remove(at, "reconcile.json")
         at.fs.makedirs(at.file("segments"), exist_ok=True)
         at.fs.makedirs(at.file("results"), exist_ok=True)
         info: dict[str, Any] = {
@@ -359,6 +361,21 @@ class Workspace:
     def _delete_result_files(self, segment_id: str, stem: str) -> None:
         for suffix in (".json", ".npz"):
             _remove(self._at, self._result_file(segment_id, stem + suffix))
+
+    def write_lane_shifts(self, shifts: Mapping[str, int]) -> None:
+        """The lane shifts the joint assignment decided (``reconcile.json``), read by the
+        second pass."""
+        _write_json(self._at, "reconcile.json", {"lane_shifts": dict(shifts)})
+
+    def lane_shifts(self) -> dict[str, int]:
+        """Segment id -> lane shift of :meth:`write_lane_shifts` (empty before the first)."""
+        if not self._at.fs.exists(self._at.file("reconcile.json")):
+            return {}
+        data = _read_json(self._at, "reconcile.json", what=f"{self._at.shown}: lane shifts")
+        try:
+            return {str(k): int(v) for k, v in data["lane_shifts"].items()}
+        except (KeyError, TypeError, ValueError, AttributeError) as err:
+            raise WorkspaceError(f"{self._at.show('reconcile.json')}: malformed: {err}") from err
 
     # ----------------------------------------------------------------------- manifest
     def manifest(self) -> dict[str, SegmentRecord]:
