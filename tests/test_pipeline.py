@@ -309,10 +309,10 @@ def test_a_second_pass_task_sees_its_neighbours_first_pass_results_only(
     line = np.zeros((4, 3))
     for other in (first, later):
         ws.write_result(SegmentResult(other, line, {}, np.array([3.75]), (), {}))
-    before = [r.reference_m.copy() for r in _neighbour_results(ws, middle)]
+    before = [r.reference_m.copy() for r in _neighbour_results(ws, middle, {})]
     moved = SegmentResult(first, line + 3.75, {}, np.array([3.75]), (), {})
     ws.write_result(moved, second_pass=True)  # the neighbour's second pass finished first
-    after = [r.reference_m for r in _neighbour_results(ws, middle)]
+    after = [r.reference_m for r in _neighbour_results(ws, middle, {})]
     assert len(before) == len(after) == 2
     for a, b in zip(before, after, strict=True):
         np.testing.assert_array_equal(a, b)
