@@ -240,6 +240,8 @@ class EvaluationConfig(_Frozen):
 
     sample_step_m: float = 0.5  # IV: spacing of the points sampled on each reference line
     coverage_radius_m: float = 1.0  # IV: samples farther from the reference do not count (paper)
+    drivability_step_m: float = 2.0  # IV: drivability check: lane-centre sample spacing along s
+    drivability_jump_factor: float = 1.5  # IV: drivability: samples > this x step apart jump
 
 
 class Config(_Frozen):
