@@ -12,7 +12,7 @@ What is measured (the map frame of the file, 3-D points from
 :func:`lidar2xodr.geometry.road_xyz`, superelevation and elevation included):
 
 - **Lanes**: every lane whose type is in ``lane_types`` (default: the driving types of
-  :data:`~lidar2xodr.evaluation.metrics.DRIVING_LANE_TYPES`, as CARLA's default waypoints)
+  :data:`DRIVING_LANE_TYPES`, as CARLA's default waypoints)
   in every lane section of every road, junction roads included. Its centre is the middle of
   its two borders (:func:`lidar2xodr.geometry.lane_borders_t` evaluated in that section).
 - **Along a lane**: samples from the section start every ``step_m`` along s, and one at the
@@ -46,11 +46,25 @@ import numpy as np
 
 from lidar2xodr.config import EvaluationConfig
 from lidar2xodr.errors import InputError
-from lidar2xodr.evaluation.metrics import DRIVING_LANE_TYPES
 from lidar2xodr.geometry import lane_borders_t, road_xyz
 from lidar2xodr.model import FloatArray
 from lidar2xodr.model.opendrive import ContactPoint, Junction, Lane, OpenDrive, Road
 
+#: Lane types a car drives on (also the lanes whose borders the accuracy figures pair).
+DRIVING_LANE_TYPES = frozenset(
+    {
+        "driving",
+        "entry",
+        "exit",
+        "onRamp",
+        "offRamp",
+        "connectingRamp",
+        "mwyEntry",
+        "mwyExit",
+        "bidirectional",
+        "slipLane",
+    }
+)
 ProblemKind = Literal["jump", "joint", "broken link"]
 JUMP: ProblemKind = "jump"
 JOINT: ProblemKind = "joint"

@@ -18,13 +18,33 @@ Figures:
   along the reference's normal. Lane-count agreement: share of matched samples with the same
   number of driving lanes. RoadMark agreement: share of paired borders with the same type.
 - Geometry gaps / kinks / length errors from :func:`~lidar2xodr.evaluation.checks`.
+
+All points (issue 14), beside the paper's figures (which stay as above), so that a stretch
+placed a lane off cannot hide behind the coverage radius:
+- Samples: every ``step_m`` (as above) on the reference line of *every* road of ours with a
+  plan view, a length and lane sections, junction roads included; for each, the distance to
+  the nearest reference line of *any* road of the reference (junction roads included), with
+  no radius. A road of ours the reference lacks (a ramp it does not have, a road duplicated
+  beside another, a stretch a lane off) counts with its distance to whatever reference line
+  is nearest; only a duplicate lying exactly on a reference road is no distance error (see
+  ``all_length_m`` against ``reference_length_m``).
+- ``rmse_all_m``, ``p99_m`` (the 99th percentile) and ``max_m`` over these samples;
+  ``length_over_0_5_m`` / ``length_over_1_m``: metres of our reference lines farther than
+  0.5 m / 1 m from the reference (samples times their spacing; the limits are part of the
+  figures' names, so they are fixed, not settings).
+- Worst stretch: the longest run of consecutive samples of one road farther than 0.5 m, as
+  that road's id and s range (first sample minus half the spacing to last plus half).
+- ``lane_border_rmse_all_m``: the lane borders as above, at every such sample against the
+  reference road and s of its nearest point (no radius).
+- Drivability: :func:`~lidar2xodr.evaluation.drivability.check_drivability` of our map
+  (consecutive lane-centre samples more than ``drivability_jump_factor`` steps apart).
 """
 
 from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -34,8 +54,10 @@ from pyproj import CRS, Transformer
 from pyproj.exceptions import CRSError
 from scipy.spatial import cKDTree
 
+from lidar2xodr.config import EvaluationConfig
 from lidar2xodr.errors import InputError, OpenDriveError
 from lidar2xodr.evaluation.checks import GAP, KINK, LENGTH, continuity_problems
+from lidar2xodr.evaluation.drivability import DRIVING_LANE_TYPES, check_drivability
 from lidar2xodr.geo import LocalFrame
 from lidar2xodr.geometry import lane_borders_t, lane_section_at, road_xyz
 from lidar2xodr.model import FloatArray, IntArray
@@ -46,21 +68,12 @@ log = logging.getLogger(__name__)
 NDBool = np.ndarray[Any, np.dtype[np.bool_]]
 XYTransform = Callable[[FloatArray, FloatArray], tuple[FloatArray, FloatArray]]
 
-DRIVING_LANE_TYPES = frozenset(
-    {
-        "driving",
-        "entry",
-        "exit",
-        "onRamp",
-        "offRamp",
-        "connectingRamp",
-        "mwyEntry",
-        "mwyExit",
-        "bidirectional",
-        "slipLane",
-    }
-)
 MIN_LANE_WIDTH_M = 0.5
+#: Limits and percentile of the all-points figures (their names say them: not settings).
+OFF_LIMIT_M = 0.5
+FAR_LIMIT_M = 1.0
+TAIL_PERCENTILE = 99.0
+_DEFAULTS = EvaluationConfig()
 _SAME_BORDER_M = 0.01
 _DENSE_STEP_M = 0.25
 _NEIGHBOURS = 8
@@ -71,7 +84,13 @@ class Evaluation:
     """Accuracy figures of one candidate map against one reference (paper IV, Table I).
 
     Distances in metres; ``coverage`` and ``*_agreement`` are shares in [0, 1] (NaN when
-    nothing could be compared); lengths in metres.
+    nothing could be compared); lengths in metres. The paper's figures (``rmse_m``,
+    ``mean_m``, ``std_m``, ``n_samples``, ``evaluated_length_m``, ``coverage``, the lane
+    figures) count the samples within ``coverage_radius_m``, and so does ``max_matched_m``;
+    ``max_m`` and the ``*_all_*`` / ``length_over_*`` / ``worst_stretch_*`` figures count
+    every sample of every road of ours (module docstring, "All points"); ``drivability_*``
+    come from :func:`~lidar2xodr.evaluation.drivability.check_drivability` of our map.
+    ``worst_stretch_road`` is None (and the s range empty) when nothing is 0.5 m off.
     """
 
     rmse_m: float
@@ -93,11 +112,28 @@ class Evaluation:
     continuity_issues: tuple[str, ...]
     step_m: float
     coverage_radius_m: float
+    max_matched_m: float
+    rmse_all_m: float
+    p99_m: float
+    n_samples_all: int
+    all_length_m: float
+    length_over_0_5_m: float
+    length_over_1_m: float
+    worst_stretch_road: str | None
+    worst_stretch_s_m: tuple[float, ...]  # (start, end) on that road, () when none
+    worst_stretch_length_m: float
+    lane_border_rmse_all_m: float
+    lane_border_pairs_all: int
+    drivability_problems: int
+    drivability_issues: tuple[str, ...]
+    drivability_step_m: float
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready (NaN -> None)."""
         out = asdict(self)
         out["continuity_issues"] = list(self.continuity_issues)
+        out["drivability_issues"] = list(self.drivability_issues)
+        out["worst_stretch_s_m"] = list(self.worst_stretch_s_m)
         return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in out.items()}
 
 
@@ -122,14 +158,20 @@ def evaluate_maps(
     candidate: OpenDrive,
     reference: OpenDrive,
     *,
-    step_m: float = 0.5,
-    coverage_radius_m: float = 1.0,
+    step_m: float = _DEFAULTS.sample_step_m,
+    coverage_radius_m: float = _DEFAULTS.coverage_radius_m,
+    drivability_step_m: float = _DEFAULTS.drivability_step_m,
+    drivability_jump_factor: float = _DEFAULTS.drivability_jump_factor,
 ) -> Evaluation:
-    """Reference-line and lane accuracy of ``candidate`` against ``reference`` (paper IV)."""
+    """Reference-line and lane accuracy of ``candidate`` against ``reference`` (paper IV),
+    the same over all points, and the drivability of ``candidate`` (module docstring)."""
     if step_m <= 0 or coverage_radius_m <= 0:
         raise InputError(
             f"step_m ({step_m}) and coverage_radius_m ({coverage_radius_m}) must be > 0"
         )
+    drivable = check_drivability(
+        candidate, step_m=drivability_step_m, jump_factor=drivability_jump_factor
+    )
     cand_tf, ref_tf = common_frame(candidate.header, reference.header, reference.roads)
     cand_roads = _evaluated_roads(candidate)
     ref_roads = _evaluated_roads(reference)
@@ -151,11 +193,12 @@ def evaluate_maps(
         _Side(ref_roads, ref_tf, ref_road[matched], ref_s[matched]),
     )
     kinds = list(continuity_problems(candidate, 0.001, math.radians(0.1)))
+    tail = _all_points(candidate, reference, cand_tf, ref_tf, step_m)
     return Evaluation(
         rmse_m=_nan_if_empty(d, lambda v: float(np.sqrt(np.mean(v**2)))),
         mean_m=_nan_if_empty(d, lambda v: float(np.mean(v))),
         std_m=_nan_if_empty(d, lambda v: float(np.std(v))),
-        max_m=_nan_if_empty(d, lambda v: float(np.max(v))),
+        max_m=tail.max_m,
         n_samples=int(matched.sum()),
         evaluated_length_m=float(cand.weight[matched].sum()),
         candidate_length_m=float(cand.weight.sum()),
@@ -171,15 +214,99 @@ def evaluate_maps(
         continuity_issues=tuple(m for _, m in kinds),
         step_m=step_m,
         coverage_radius_m=coverage_radius_m,
+        max_matched_m=_nan_if_empty(d, lambda v: float(np.max(v))),
+        rmse_all_m=tail.rmse_m,
+        p99_m=tail.p99_m,
+        n_samples_all=tail.n_samples,
+        all_length_m=tail.length_m,
+        length_over_0_5_m=tail.over_off_m,
+        length_over_1_m=tail.over_far_m,
+        worst_stretch_road=tail.worst_road,
+        worst_stretch_s_m=tail.worst_s_m,
+        worst_stretch_length_m=tail.worst_length_m,
+        lane_border_rmse_all_m=tail.border_rmse_m,
+        lane_border_pairs_all=tail.border_pairs,
+        drivability_problems=len(drivable.problems),
+        drivability_issues=drivable.messages(),
+        drivability_step_m=drivability_step_m,
     )
+
+
+@dataclass(frozen=True, slots=True)
+class _Tail:
+    """The all-points figures (module docstring), as in :class:`Evaluation`."""
+
+    rmse_m: float
+    p99_m: float
+    max_m: float
+    n_samples: int
+    length_m: float
+    over_off_m: float
+    over_far_m: float
+    worst_road: str | None
+    worst_s_m: tuple[float, ...]
+    worst_length_m: float
+    border_rmse_m: float
+    border_pairs: int
+
+
+def _all_points(
+    candidate: OpenDrive,
+    reference: OpenDrive,
+    cand_tf: XYTransform,
+    ref_tf: XYTransform,
+    step_m: float,
+) -> _Tail:
+    """Every sample of every road of ours against every reference line, no radius."""
+    cand_roads = _sampled_roads(candidate)
+    ref_roads = _sampled_roads(reference)
+    ref_lines = _Lines.sample(ref_roads, ref_tf, min(_DENSE_STEP_M, step_m))
+    cand = _Lines.sample(cand_roads, cand_tf, step_m, midpoints=True)
+    dist, ref_road, ref_s = ref_lines.nearest(cand.xy)
+    border_rmse, border_pairs, _, _ = _lane_figures(
+        _Side(cand_roads, cand_tf, cand.road, cand.s),
+        _Side(ref_roads, ref_tf, ref_road, ref_s),
+    )
+    off = dist > OFF_LIMIT_M
+    worst = _longest_run(cand, off)
+    return _Tail(
+        rmse_m=_nan_if_empty(dist, lambda v: float(np.sqrt(np.mean(v**2)))),
+        p99_m=_nan_if_empty(dist, lambda v: float(np.percentile(v, TAIL_PERCENTILE))),
+        max_m=_nan_if_empty(dist, lambda v: float(np.max(v))),
+        n_samples=len(dist),
+        length_m=float(cand.weight.sum()),
+        over_off_m=float(cand.weight[off].sum()),
+        over_far_m=float(cand.weight[dist > FAR_LIMIT_M].sum()),
+        worst_road=cand_roads[worst[0]].id if worst else None,
+        worst_s_m=(worst[1], worst[2]) if worst else (),
+        worst_length_m=worst[3] if worst else 0.0,
+        border_rmse_m=border_rmse,
+        border_pairs=border_pairs,
+    )
+
+
+def _longest_run(samples: _Lines, flag: NDBool) -> tuple[int, float, float, float] | None:
+    """(road index, s start, s end, length) of the longest run of flagged consecutive
+    samples of one road (each sample stands for its spacing around it); None if none."""
+    best: tuple[int, float, float, float] | None = None
+    for index in np.unique(samples.road):
+        rows = np.flatnonzero(samples.road == index)  # in s order
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], flag[rows].astype(int), [0]])))
+        half = float(samples.weight[rows[0]]) / 2
+        for a, b in zip(edges[::2], edges[1::2], strict=True):
+            length = float(samples.weight[rows[a:b]].sum())
+            if best is None or length > best[3]:
+                s0, s1 = float(samples.s[rows[a]]) - half, float(samples.s[rows[b - 1]]) + half
+                best = (int(index), s0, s1, length)
+    return best
 
 
 def evaluation_samples(
     candidate: OpenDrive,
     reference: OpenDrive,
     *,
-    step_m: float = 0.5,
-    coverage_radius_m: float = 1.0,
+    step_m: float = _DEFAULTS.sample_step_m,
+    coverage_radius_m: float = _DEFAULTS.coverage_radius_m,
 ) -> EvaluationSamples:
     """The per-sample distances behind :func:`evaluate_maps` (for plots)."""
     cand_tf, ref_tf = common_frame(candidate.header, reference.header, reference.roads)
@@ -197,22 +324,33 @@ def evaluate_many(
     maps: Sequence[OpenDrive],
     reference_index: int,
     *,
-    step_m: float = 0.5,
-    coverage_radius_m: float = 1.0,
+    step_m: float = _DEFAULTS.sample_step_m,
+    coverage_radius_m: float = _DEFAULTS.coverage_radius_m,
+    drivability_step_m: float = _DEFAULTS.drivability_step_m,
 ) -> list[Evaluation]:
     """Reproducibility (paper IV): every map but one against that one, in input order."""
     if not 0 <= reference_index < len(maps):
         raise InputError(f"reference index {reference_index} not in 0..{len(maps) - 1}")
     reference = maps[reference_index]
     return [
-        evaluate_maps(m, reference, step_m=step_m, coverage_radius_m=coverage_radius_m)
+        evaluate_maps(
+            m,
+            reference,
+            step_m=step_m,
+            coverage_radius_m=coverage_radius_m,
+            drivability_step_m=drivability_step_m,
+        )
         for i, m in enumerate(maps)
         if i != reference_index
     ]
 
 
 def pool_evaluations(evaluations: Sequence[Evaluation]) -> Evaluation:
-    """One set of figures over several comparisons, weighted by their sample counts."""
+    """One set of figures over several comparisons, weighted by their sample counts.
+
+    Lengths and counts add up, maxima are the largest; ``p99_m`` is the largest of the
+    comparisons' (an upper bound of the pooled percentile); the worst stretch is the longest
+    of theirs."""
     if not evaluations:
         raise InputError("no evaluations to pool")
     n = np.array([e.n_samples for e in evaluations], dtype=np.float64)
@@ -228,11 +366,20 @@ def pool_evaluations(evaluations: Sequence[Evaluation]) -> Evaluation:
     pairs = np.array([e.lane_border_pairs for e in evaluations], dtype=np.float64)
     ref_len = np.array([e.reference_length_m for e in evaluations])
     border = weighted([e.lane_border_rmse_m**2 for e in evaluations], pairs)
+    n_all = np.array([e.n_samples_all for e in evaluations], dtype=np.float64)
+    rmse_all = weighted([e.rmse_all_m**2 for e in evaluations], n_all)
+    pairs_all = np.array([e.lane_border_pairs_all for e in evaluations], dtype=np.float64)
+    border_all = weighted([e.lane_border_rmse_all_m**2 for e in evaluations], pairs_all)
+    worst = max(evaluations, key=lambda e: e.worst_stretch_length_m)
+
+    def largest(values: Iterable[float]) -> float:
+        return max((v for v in values if not math.isnan(v)), default=math.nan)
+
     return Evaluation(
         rmse_m=rmse,
         mean_m=mean,
         std_m=math.sqrt(max(rmse**2 - mean**2, 0.0)) if total else math.nan,
-        max_m=max((e.max_m for e in evaluations if not math.isnan(e.max_m)), default=math.nan),
+        max_m=largest(e.max_m for e in evaluations),
         n_samples=int(total),
         evaluated_length_m=sum(e.evaluated_length_m for e in evaluations),
         candidate_length_m=sum(e.candidate_length_m for e in evaluations),
@@ -248,6 +395,21 @@ def pool_evaluations(evaluations: Sequence[Evaluation]) -> Evaluation:
         continuity_issues=tuple(i for e in evaluations for i in e.continuity_issues),
         step_m=evaluations[0].step_m,
         coverage_radius_m=evaluations[0].coverage_radius_m,
+        max_matched_m=largest(e.max_matched_m for e in evaluations),
+        rmse_all_m=math.sqrt(rmse_all) if not math.isnan(rmse_all) else math.nan,
+        p99_m=largest(e.p99_m for e in evaluations),
+        n_samples_all=int(n_all.sum()),
+        all_length_m=sum(e.all_length_m for e in evaluations),
+        length_over_0_5_m=sum(e.length_over_0_5_m for e in evaluations),
+        length_over_1_m=sum(e.length_over_1_m for e in evaluations),
+        worst_stretch_road=worst.worst_stretch_road,
+        worst_stretch_s_m=worst.worst_stretch_s_m,
+        worst_stretch_length_m=worst.worst_stretch_length_m,
+        lane_border_rmse_all_m=math.sqrt(border_all) if not math.isnan(border_all) else math.nan,
+        lane_border_pairs_all=int(pairs_all.sum()),
+        drivability_problems=sum(e.drivability_problems for e in evaluations),
+        drivability_issues=tuple(i for e in evaluations for i in e.drivability_issues),
+        drivability_step_m=evaluations[0].drivability_step_m,
     )
 
 
@@ -321,6 +483,11 @@ def _through_wgs84(header: Header, frame: LocalFrame) -> XYTransform:
 # --------------------------------------------------------------------------- sampling
 def _evaluated_roads(doc: OpenDrive) -> tuple[Road, ...]:
     return tuple(r for r in doc.roads if r.junction == "-1" and r.length_m > 0)
+
+
+def _sampled_roads(doc: OpenDrive) -> tuple[Road, ...]:
+    """Every road, junction roads too, that has a reference line and lanes (all points)."""
+    return tuple(r for r in doc.roads if r.length_m > 0 and r.plan_view and r.lane_sections)
 
 
 @dataclass(frozen=True, slots=True)
@@ -552,12 +719,14 @@ def evaluate_files(
     *,
     reference: Path | None = None,
     reference_index: int | None = None,
-    step_m: float = 0.5,
-    coverage_radius_m: float = 1.0,
+    step_m: float = _DEFAULTS.sample_step_m,
+    coverage_radius_m: float = _DEFAULTS.coverage_radius_m,
+    drivability_step_m: float = _DEFAULTS.drivability_step_m,
     plot: Path | None = None,
 ) -> list[tuple[str, Evaluation]]:
     """``lidar2xodr evaluate``: each map against ``reference`` (a file, or one of ``maps``
     by index); several comparisons add a pooled row named "all" (paper IV, reproducibility).
+    Every row also carries the all-points figures and the drivability of its map.
     With ``plot``, the first comparison is drawn there (further ones as ``<stem>-<k>.png``).
     """
     from lidar2xodr.io.opendrive import read_opendrive
@@ -581,7 +750,16 @@ def evaluate_files(
     if not pairs:
         raise InputError(f"nothing to compare with the reference {ref_name}")
     rows = [
-        (name, evaluate_maps(doc, ref_doc, step_m=step_m, coverage_radius_m=coverage_radius_m))
+        (
+            name,
+            evaluate_maps(
+                doc,
+                ref_doc,
+                step_m=step_m,
+                coverage_radius_m=coverage_radius_m,
+                drivability_step_m=drivability_step_m,
+            ),
+        )
         for name, doc in pairs
     ]
     if plot is not None:
