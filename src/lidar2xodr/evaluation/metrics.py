@@ -1,10 +1,7 @@
 """Map accuracy against a reference map, as in the paper's Table I (paper IV).
 
-Both maps are georeferenced through their ``geoReference`` (PROJ string) and header
-``<offset>`` (projected = rotate(map, offset.hdg) + offset.xy) into WGS84 and then into one
-local transverse Mercator frame (:class:`lidar2xodr.geo.LocalFrame`) around the reference, so
-maps in different projections (our tmerc, UTM, ...) compare correctly. Maps without a
-geoReference are compared in their file frames (both must lack it).
+Both maps are taken into one common frame first (:mod:`~lidar2xodr.evaluation.frames`:
+geoReference and header offset, through WGS84 where the projections differ).
 
 Figures:
 - Every non-junction road's reference line is sampled uniformly every ``step_m`` (midpoints
@@ -13,10 +10,11 @@ Figures:
 - **Rule:** only samples within ``coverage_radius_m`` of the reference count toward RMSE,
   mean, σ and the evaluated length; the rest is "not matched" (other roads, missing parts).
 - Coverage: the share of the reference's length within ``coverage_radius_m`` of ours.
-- Lane borders: at each matched sample, the borders of the driving lanes (wider than 0.5 m)
-  of both maps, ordered from the left and paired in that order; lateral distance measured
-  along the reference's normal. Lane-count agreement: share of matched samples with the same
-  number of driving lanes. RoadMark agreement: share of paired borders with the same type.
+- Lane borders (:mod:`~lidar2xodr.evaluation.lane_borders`): at each matched sample, the
+  borders of the driving lanes (wider than 0.5 m) of both maps, ordered from the left and
+  paired in that order; lateral distance measured along the reference's normal. Lane-count
+  agreement: share of matched samples with the same number of driving lanes. RoadMark
+  agreement: share of paired borders with the same type.
 - Geometry gaps / kinks / length errors from :func:`~lidar2xodr.evaluation.checks`.
 
 All points (issue 14), beside the paper's figures (which stay as above), so that a stretch
@@ -50,31 +48,44 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from pyproj import CRS, Transformer
-from pyproj.exceptions import CRSError
 from scipy.spatial import cKDTree
 
 from lidar2xodr.config import EvaluationConfig
 from lidar2xodr.errors import InputError, OpenDriveError
 from lidar2xodr.evaluation.checks import GAP, KINK, LENGTH, continuity_problems
 from lidar2xodr.evaluation.drivability import DRIVING_LANE_TYPES, check_drivability
-from lidar2xodr.geo import LocalFrame
-from lidar2xodr.geometry import lane_borders_t, lane_section_at, road_xyz
+from lidar2xodr.evaluation.frames import XYTransform, common_frame, projected_xy
+from lidar2xodr.evaluation.lane_borders import MIN_LANE_WIDTH_M, Side, lane_figures
+from lidar2xodr.geometry import road_xyz
 from lidar2xodr.model import FloatArray, IntArray
-from lidar2xodr.model.opendrive import Header, OpenDrive, Road
+from lidar2xodr.model.opendrive import OpenDrive, Road
 
 log = logging.getLogger(__name__)
 
 NDBool = np.ndarray[Any, np.dtype[np.bool_]]
-XYTransform = Callable[[FloatArray, FloatArray], tuple[FloatArray, FloatArray]]
+#: Re-exported: the common frame and the lane figures live in their own modules.
+__all__ = [
+    "DRIVING_LANE_TYPES",
+    "FAR_LIMIT_M",
+    "MIN_LANE_WIDTH_M",
+    "OFF_LIMIT_M",
+    "TAIL_PERCENTILE",
+    "Evaluation",
+    "EvaluationSamples",
+    "common_frame",
+    "evaluate_files",
+    "evaluate_many",
+    "evaluate_maps",
+    "evaluation_samples",
+    "pool_evaluations",
+    "projected_xy",
+]
 
-MIN_LANE_WIDTH_M = 0.5
 #: Limits and percentile of the all-points figures (their names say them: not settings).
 OFF_LIMIT_M = 0.5
 FAR_LIMIT_M = 1.0
 TAIL_PERCENTILE = 99.0
 _DEFAULTS = EvaluationConfig()
-_SAME_BORDER_M = 0.01
 _DENSE_STEP_M = 0.25
 _NEIGHBOURS = 8
 
@@ -188,9 +199,9 @@ def evaluate_maps(
     ref_dist, _, _ = cand_lines.nearest(ref.xy)
     covered = ref_dist <= coverage_radius_m
     d = dist[matched]
-    lanes = _lane_figures(
-        _Side(cand_roads, cand_tf, cand.road[matched], cand.s[matched]),
-        _Side(ref_roads, ref_tf, ref_road[matched], ref_s[matched]),
+    lanes = lane_figures(
+        Side(cand_roads, cand_tf, cand.road[matched], cand.s[matched]),
+        Side(ref_roads, ref_tf, ref_road[matched], ref_s[matched]),
     )
     kinds = list(continuity_problems(candidate, 0.001, math.radians(0.1)))
     tail = _all_points(candidate, reference, cand_tf, ref_tf, step_m)
@@ -263,9 +274,9 @@ def _all_points(
     ref_lines = _Lines.sample(ref_roads, ref_tf, min(_DENSE_STEP_M, step_m))
     cand = _Lines.sample(cand_roads, cand_tf, step_m, midpoints=True)
     dist, ref_road, ref_s = ref_lines.nearest(cand.xy)
-    border_rmse, border_pairs, _, _ = _lane_figures(
-        _Side(cand_roads, cand_tf, cand.road, cand.s),
-        _Side(ref_roads, ref_tf, ref_road, ref_s),
+    border_rmse, border_pairs, _, _ = lane_figures(
+        Side(cand_roads, cand_tf, cand.road, cand.s),
+        Side(ref_roads, ref_tf, ref_road, ref_s),
     )
     off = dist > OFF_LIMIT_M
     worst = _longest_run(cand, off)
@@ -413,73 +424,6 @@ def pool_evaluations(evaluations: Sequence[Evaluation]) -> Evaluation:
     )
 
 
-# --------------------------------------------------------------------------- frames
-def projected_xy(header: Header, x_m: FloatArray, y_m: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """File (map) frame -> the geoReference's projected frame: rotate by offset hdg, add xy."""
-    cos, sin = math.cos(header.offset_hdg_rad), math.sin(header.offset_hdg_rad)
-    x = np.asarray(x_m, dtype=np.float64)
-    y = np.asarray(y_m, dtype=np.float64)
-    return cos * x - sin * y + header.offset_x_m, sin * x + cos * y + header.offset_y_m
-
-
-def common_frame(
-    candidate: Header, reference: Header, reference_roads: Sequence[Road]
-) -> tuple[XYTransform, XYTransform]:
-    """Transforms of both maps' file coordinates into one frame.
-
-    Same geoReference: its projected frame (offsets applied, no reprojection). Different:
-    a local tmerc around the reference map's first geometry, through WGS84.
-    """
-    if candidate.geo_reference.strip() == reference.geo_reference.strip():
-        if not reference.geo_reference:
-            log.warning("neither map has a geoReference: comparing them in their file frames")
-        return _offset_only(candidate), _offset_only(reference)
-    for name, header in (("candidate", candidate), ("reference", reference)):
-        if not header.geo_reference:
-            raise OpenDriveError(
-                f"{name} map has no geoReference, the other has one: cannot compare them"
-            )
-    first = reference_roads[0].plan_view[0] if reference_roads else None
-    x0, y0 = (first.x_m, first.y_m) if first else (0.0, 0.0)
-    to_wgs_ref = _to_wgs84(reference)
-    lat0, lon0 = to_wgs_ref(np.array([x0]), np.array([y0]))
-    frame = LocalFrame(round(float(lat0[0]), 4), round(float(lon0[0]), 4))
-    return _through_wgs84(candidate, frame), _through_wgs84(reference, frame)
-
-
-def _offset_only(header: Header) -> XYTransform:
-    def transform(x: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatArray]:
-        return projected_xy(header, x, y)
-
-    return transform
-
-
-def _to_wgs84(header: Header) -> XYTransform:
-    """File frame -> (lat, lon) degrees."""
-    try:
-        crs = CRS.from_user_input(header.geo_reference)
-    except CRSError as err:
-        raise OpenDriveError(f"geoReference {header.geo_reference!r} is not a CRS: {err}") from err
-    to_geo = Transformer.from_crs(crs, CRS.from_epsg(4326), always_xy=True)
-
-    def transform(x: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatArray]:
-        px, py = projected_xy(header, x, y)
-        lon, lat = to_geo.transform(px, py)
-        return np.asarray(lat, dtype=np.float64), np.asarray(lon, dtype=np.float64)
-
-    return transform
-
-
-def _through_wgs84(header: Header, frame: LocalFrame) -> XYTransform:
-    to_wgs = _to_wgs84(header)
-
-    def transform(x: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatArray]:
-        lat, lon = to_wgs(x, y)
-        return frame.to_xy(lat, lon)
-
-    return transform
-
-
 # --------------------------------------------------------------------------- sampling
 def _evaluated_roads(doc: OpenDrive) -> tuple[Road, ...]:
     return tuple(r for r in doc.roads if r.junction == "-1" and r.length_m > 0)
@@ -562,155 +506,6 @@ class _Lines:
 
 def _nan_if_empty(values: FloatArray, fn: Callable[[FloatArray], float]) -> float:
     return fn(values) if len(values) else math.nan
-
-
-# --------------------------------------------------------------------------- lanes
-@dataclass(frozen=True, slots=True)
-class _CrossSections:
-    """Per sample: driving-lane borders from the left (NaN-padded), their marks, lane count."""
-
-    xy: FloatArray  # (N, K, 2) border points in the common frame
-    marks: IntArray  # (N, K) mark type codes
-    count: IntArray  # (N,) driving lanes
-    normal: FloatArray  # (N, 2) unit left normal of the reference line
-    tangent: FloatArray  # (N, 2)
-
-
-@dataclass(frozen=True, slots=True)
-class _Side:
-    """One map's matched samples: roads, transform, road index and s per sample."""
-
-    roads: Sequence[Road]
-    transform: XYTransform
-    road: IntArray
-    s: FloatArray
-
-
-def _lane_figures(cand_side: _Side, ref_side: _Side) -> tuple[float, int, float, float]:
-    """(border RMSE, pairs, lane-count agreement, roadMark agreement) over matched samples."""
-    if len(cand_side.s) == 0:
-        return math.nan, 0, math.nan, math.nan
-    vocab: dict[str, int] = {"none": 0}
-    cand = _cross_sections(cand_side, vocab)
-    ref = _cross_sections(ref_side, vocab)
-    opposite = (cand.tangent * ref.tangent).sum(-1) < 0
-    cand_xy, cand_marks = cand.xy.copy(), cand.marks.copy()
-    for i in np.flatnonzero(opposite):  # our left is their right: reverse the order
-        k = int(np.sum(~np.isnan(cand.xy[i, :, 0])))
-        cand_xy[i, :k] = cand.xy[i, :k][::-1]
-        cand_marks[i, :k] = cand.marks[i, :k][::-1]
-    width = min(cand_xy.shape[1], ref.xy.shape[1])
-    diff = cand_xy[:, :width] - ref.xy[:, :width]
-    lateral = np.abs((diff * ref.normal[:, None, :]).sum(-1))
-    paired = ~np.isnan(lateral)
-    pairs = int(paired.sum())
-    rmse = float(np.sqrt(np.mean(lateral[paired] ** 2))) if pairs else math.nan
-    same_mark = cand_marks[:, :width] == ref.marks[:, :width]
-    mark_agreement = float(same_mark[paired].mean()) if pairs else math.nan
-    count_agreement = float(np.mean(cand.count == ref.count))
-    return rmse, pairs, count_agreement, mark_agreement
-
-
-def _cross_sections(side: _Side, vocab: dict[str, int]) -> _CrossSections:
-    roads, transform, road_index, s_m = side.roads, side.transform, side.road, side.s
-    n = len(s_m)
-    per_road: list[tuple[IntArray, FloatArray, IntArray]] = []
-    count = np.zeros(n, dtype=np.int64)
-    width = 1
-    for index in np.unique(road_index):
-        rows = np.flatnonzero(road_index == index)
-        t, marks, lanes = _border_t(roads[int(index)], s_m[rows], vocab)
-        per_road.append((rows, t, marks))
-        count[rows] = lanes
-        width = max(width, t.shape[1])
-    border_t = np.full((n, width), np.nan)
-    mark = np.zeros((n, width), dtype=np.int64)
-    for rows, t, marks in per_road:
-        border_t[rows, : t.shape[1]] = t
-        mark[rows, : t.shape[1]] = marks
-    xy = np.full((n, width, 2), np.nan)
-    normal = np.zeros((n, 2))
-    tangent = np.zeros((n, 2))
-    for index in np.unique(road_index):
-        rows = np.flatnonzero(road_index == index)
-        road = roads[int(index)]
-        s = s_m[rows]
-        base = _xy(road, s, np.zeros_like(s), transform)
-        normal[rows] = _unit(_xy(road, s, np.ones_like(s), transform) - base)
-        ahead = _xy(road, s + 0.1, np.zeros_like(s), transform)
-        tangent[rows] = _unit(ahead - base)
-        t = border_t[rows]
-        ok = ~np.isnan(t)
-        s_rep = np.broadcast_to(s[:, None], t.shape)
-        pts = _xy(road, s_rep[ok], t[ok], transform)
-        block = np.full((len(rows), width, 2), np.nan)
-        block[ok] = pts
-        xy[rows] = block
-    return _CrossSections(xy, mark, count, normal, tangent)
-
-
-def _xy(road: Road, s: FloatArray, t: FloatArray, transform: XYTransform) -> FloatArray:
-    p = road_xyz(road, s, t)
-    x, y = transform(p[:, 0], p[:, 1])
-    return np.stack([x, y], axis=-1)
-
-
-def _unit(v: FloatArray) -> FloatArray:
-    return np.asarray(v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12))
-
-
-def _border_t(
-    road: Road, s: FloatArray, vocab: dict[str, int]
-) -> tuple[FloatArray, IntArray, IntArray]:
-    """Borders (t, descending, NaN-padded) of the driving lanes at s, the mark on each, and
-    the number of driving lanes."""
-    borders = lane_borders_t(road, s)
-    section = lane_section_at(road, s)
-    ids = sorted(borders)
-    outer = np.stack([borders[i] for i in ids], axis=1)  # (N, L)
-    missing = np.full_like(s, np.nan)
-    inner = np.stack([borders.get(_inner_id(i), missing) for i in ids], axis=1)
-    driving = np.zeros_like(outer, dtype=bool)
-    mark = np.zeros_like(outer, dtype=np.int64)
-    for k, sec in enumerate(road.lane_sections):
-        rows = section == k
-        local = s[rows] - sec.s_m
-        for lane in (*sec.left, sec.center, *sec.right):
-            col = ids.index(lane.id)
-            if lane.id != 0:
-                driving[rows, col] = lane.type in DRIVING_LANE_TYPES
-            mark[rows, col] = _mark_codes(lane.road_marks, local, vocab)
-    wide = np.abs(outer - inner) > MIN_LANE_WIDTH_M
-    use = driving & wide & (np.array(ids) != 0)
-    candidates = np.concatenate([np.where(use, outer, np.nan), np.where(use, inner, np.nan)], 1)
-    t = -np.sort(-candidates, axis=1)  # descending, NaN last
-    dup = np.zeros_like(t, dtype=bool)
-    dup[:, 1:] = np.abs(np.diff(t, axis=1)) < _SAME_BORDER_M
-    t = np.where(dup, np.nan, t)
-    t = -np.sort(-t, axis=1)
-    keep = max(1, int(np.sum(~np.isnan(t), axis=1).max(initial=0)))
-    t = t[:, :keep]
-    match = np.abs(t[:, :, None] - outer[:, None, :]) < _SAME_BORDER_M
-    has = match.any(-1)
-    first = np.argmax(match, axis=-1)
-    marks = np.where(has, np.take_along_axis(mark, first, axis=1), 0)
-    return t, marks.astype(np.int64), use.sum(axis=1).astype(np.int64)
-
-
-def _inner_id(lane_id: int) -> int:
-    if lane_id == 0:
-        return 0
-    return lane_id - 1 if lane_id > 0 else lane_id + 1
-
-
-def _mark_codes(marks: Sequence[Any], local_s: FloatArray, vocab: dict[str, int]) -> IntArray:
-    if not marks:
-        return np.zeros(len(local_s), dtype=np.int64)
-    ordered = sorted(marks, key=lambda m: m.s_offset_m)
-    codes = np.array([vocab.setdefault(m.type, len(vocab)) for m in ordered], dtype=np.int64)
-    starts = np.array([m.s_offset_m for m in ordered])
-    index = np.searchsorted(starts, local_s, side="right") - 1
-    return np.where(index >= 0, codes[np.clip(index, 0, None)], 0).astype(np.int64)
 
 
 # --------------------------------------------------------------------------- files (CLI)
