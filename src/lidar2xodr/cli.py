@@ -11,12 +11,15 @@ import json
 import logging
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
 
 from lidar2xodr import __version__
 from lidar2xodr.errors import Lidar2XodrError
+
+if TYPE_CHECKING:
+    from lidar2xodr.evaluation.metrics import Evaluation
 
 EXIT_INPUT = 2
 log = logging.getLogger("lidar2xodr")
@@ -497,6 +500,10 @@ def export_cmd(workspace: Path, out: Path, accuracy_m: float | None) -> None:
     "--coverage-radius-m", type=float, default=1.0, show_default=True,
     help="Samples farther than this from the reference do not count.",
 )  # fmt: skip
+@click.option(
+    "--drivability-step-m", type=float,
+    help="Lane sample spacing of the drivability check (default: the config's, 2 m).",
+)  # fmt: skip
 def evaluate_cmd(
     *,
     maps: tuple[Path, ...],
@@ -506,8 +513,11 @@ def evaluate_cmd(
     plot: Path | None,
     step_m: float,
     coverage_radius_m: float,
+    drivability_step_m: float | None,
 ) -> None:
-    """Accuracy of MAPS against a reference map (paper IV, Table I)."""
+    """Accuracy of MAPS against a reference map (paper IV, Table I), the same over all
+    points (no radius), and where a simulated car following each lane would jump."""
+    from lidar2xodr.config import EvaluationConfig
     from lidar2xodr.evaluation.metrics import evaluate_files
 
     rows = evaluate_files(
@@ -516,6 +526,7 @@ def evaluate_cmd(
         reference_index=reference_index,
         step_m=step_m,
         coverage_radius_m=coverage_radius_m,
+        drivability_step_m=drivability_step_m or EvaluationConfig().drivability_step_m,
         plot=plot,
     )
     if as_json:
@@ -532,6 +543,30 @@ def evaluate_cmd(
     echo_table(table, header)
     click.echo(f"samples every {step_m} m; only samples within {coverage_radius_m} m of the "
                "reference count toward RMSE, mean and σ")  # fmt: skip
+    click.echo("")
+    header = ["map", "RMSE all m", "p99 m", "max m", "> 0.5 m (m)", "> 1 m (m)",
+              "border RMSE all m", "worst stretch > 0.5 m", "drivability problems"]  # fmt: skip
+    table = [
+        [name, e.rmse_all_m, e.p99_m, e.max_m, e.length_over_0_5_m, e.length_over_1_m,
+         e.lane_border_rmse_all_m, _worst_stretch(e), e.drivability_problems]
+        for name, e in rows
+    ]  # fmt: skip
+    echo_table(table, header)
+    click.echo("all points: every sample of every road of the map, distance to the nearest "
+               "reference line, no radius")  # fmt: skip
+    for name, e in rows:
+        if name == "all" and len(rows) > 1:
+            continue
+        for issue in e.drivability_issues:
+            click.echo(f"{name}: drivability (step {e.drivability_step_m:g} m): {issue}")
+
+
+def _worst_stretch(e: Evaluation) -> str:
+    """``road 3 s 120.0-190.0 (70.0 m)``, or "none"."""
+    if e.worst_stretch_road is None:
+        return "none"
+    s0, s1 = e.worst_stretch_s_m
+    return f"road {e.worst_stretch_road} s {s0:.1f}-{s1:.1f} ({e.worst_stretch_length_m:.1f} m)"
 
 
 # @demo
