@@ -9,6 +9,7 @@ from click.testing import CliRunner
 
 from lidar2xodr.cli import main
 from lidar2xodr.io.opendrive import write_opendrive
+from tests.evaluation.crafted import chain_doc, lane_off_doc
 from tests.evaluation.test_metrics import curve_doc
 
 
@@ -63,3 +64,32 @@ def test_errors(tmp_path: Path) -> None:
     result = runner.invoke(main, ["evaluate", str(bad), "--reference", str(b)])
     assert result.exit_code == 2
     assert "bad.xodr: cannot read as XML" in result.output
+
+
+def test_all_points_and_drivability(tmp_path: Path) -> None:
+    truth, ours = tmp_path / "truth.xodr", tmp_path / "ours.xodr"
+    write_opendrive(chain_doc([(300.0, 0.0)]), truth)
+    write_opendrive(lane_off_doc(70.0), ours)
+    result = CliRunner().invoke(main, ["evaluate", str(ours), "--reference", str(truth)])
+    assert result.exit_code == 0, result.output
+    lines = result.output.splitlines()
+    assert lines[2].split()[:2] == [str(ours), "0.000"]  # the paper's RMSE hides it
+    table = lines[lines.index("") + 1 :]
+    assert table[0].split()[:4] == ["map", "RMSE", "all", "m"]
+    row = table[2].split()
+    assert row[:1] + row[2:6] == [str(ours), "3.750", "3.750", "70.000", "70.000"]
+    assert "road 2 s 0.0-70.0 (70.0 m)" in table[2]
+    assert row[-1] == "4"
+    assert (
+        f"{ours}: drivability (step 2 m): road 1 lane -1 s=115.0 m: jumps 4.25 m into road 2 "
+        "lane -1" in result.output
+    )
+    result = CliRunner().invoke(
+        main,
+        ["evaluate", str(ours), "--reference", str(truth), "--json", "--drivability-step-m", "4"],
+    )
+    data = json.loads(result.output)[str(ours)]
+    assert abs(data["length_over_0_5_m"] - 70.0) < 0.5
+    assert data["worst_stretch_road"] == "2"
+    assert data["drivability_problems"] == 0  # hypot(4, 3.75) < 1.5 x 4 m
+    assert data["drivability_step_m"] == 4.0
