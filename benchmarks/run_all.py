@@ -16,12 +16,16 @@ For every simulator scenario (or those given), into ``benchmarks/work/<scenario>
    when SUMO is installed, netconvert's map of the same ``map.osm``;
 4. ``lidar2xodr evaluate MAPS --reference ground_truth.xodr --json`` twice: with the paper's
    protocol (samples every 0.5 m, those within 1 m of the reference count) and with a 5 m
-   radius, so that a map whose errors exceed 1 m is not flattered by dropped samples.
+   radius, so that a map whose errors exceed 1 m is not flattered by dropped samples. Each
+   also gives the figures over all points (no radius: RMSE, p99, max, metres beyond 0.5 m
+   and 1 m, the worst stretch) and the CARLA-style drivability problems of the map (issue
+   14 item 5); they are taken from the first.
 
 Writes ``benchmarks/results/latest.md``: the paper's Table I beside ours per scenario and
-pooled, the baselines, success rate by distance, real-time factor (processing time / driving
-time), peak memory, stage times, machine, date and git commit. A step that fails is reported
-in the file and the run goes on with the next scenario.
+pooled, the baselines, the all-points figures and drivability, success rate by distance,
+real-time factor (processing time / driving time), peak memory, stage times, machine, date
+and git commit. A step that fails is reported in the file and the run goes on with the next
+scenario.
 """
 
 from __future__ import annotations
@@ -521,6 +525,107 @@ def table_baselines(runs: Sequence[Run]) -> list[str]:
     return lines
 
 
+def pooled_all_points(figures: Iterable[Mapping[str, Any] | None]) -> dict[str, float]:
+    """All-points figures over scenarios: RMSE by sample counts, lengths added, max of max."""
+    n_total, sq, found = 0, 0.0, []
+    for f in figures:
+        if not f or not f.get("n_samples_all") or f.get("rmse_all_m") is None:
+            continue
+        found.append(f)
+        n_total += int(f["n_samples_all"])
+        sq += int(f["n_samples_all"]) * float(f["rmse_all_m"]) ** 2
+    if n_total == 0:
+        return {}
+    return {
+        "rmse_all_m": math.sqrt(sq / n_total),
+        "max_m": max(float(f.get("max_m") or 0.0) for f in found),
+        "length_over_0_5_m": sum(float(f.get("length_over_0_5_m") or 0.0) for f in found),
+        "length_over_1_m": sum(float(f.get("length_over_1_m") or 0.0) for f in found),
+        "drivability_problems": sum(int(f.get("drivability_problems") or 0) for f in found),
+    }
+
+
+def worst_stretch(figures: Mapping[str, Any]) -> str:
+    """Road and s range of the longest stretch more than 0.5 m off ("none", "—" if absent)."""
+    if "worst_stretch_road" not in figures:
+        return "—"
+    road, span = figures["worst_stretch_road"], figures.get("worst_stretch_s_m") or []
+    if road is None or len(span) != 2:
+        return "none"
+    return f"road {road} s {span[0]:.0f}–{span[1]:.0f}"
+
+
+def table_all_points(runs: Sequence[Run]) -> list[str]:
+    """Issue 14 item 5: every sample of every road, no radius, and the drivability check."""
+    head = [
+        "scenario",
+        "map",
+        "RMSE all m",
+        "p99 m",
+        "max m",
+        "> 0.5 m (m)",
+        "> 1 m (m)",
+        "lane-border RMSE all m",
+        "worst stretch > 0.5 m",
+        "drivability problems",
+    ]
+    lines = [_row(head), _row(["---", "---"] + ["---:"] * (len(head) - 4) + ["---", "---:"])]
+    for run in runs:
+        for label, figures in (
+            ("ours (LiDAR)", run.ours),
+            ("OSM-only baseline", run.baseline),
+            ("SUMO netconvert", run.sumo),
+        ):
+            if figures is None:
+                continue
+            lines.append(
+                _row(
+                    [
+                        run.scenario,
+                        label,
+                        fmt(figures.get("rmse_all_m")),
+                        fmt(figures.get("p99_m")),
+                        fmt(figures.get("max_m")),
+                        fmt(figures.get("length_over_0_5_m"), 1),
+                        fmt(figures.get("length_over_1_m"), 1),
+                        fmt(figures.get("lane_border_rmse_all_m")),
+                        worst_stretch(figures),
+                        fmt(figures.get("drivability_problems"), 0),
+                    ]
+                )
+            )
+    pool = pooled_all_points(r.ours for r in runs)
+    if len(runs) > 1 and pool:
+        lines.append(
+            _row(
+                [
+                    "**all scenarios**",
+                    "ours (LiDAR)",
+                    fmt(pool["rmse_all_m"]),
+                    "",
+                    fmt(pool["max_m"]),
+                    fmt(pool["length_over_0_5_m"], 1),
+                    fmt(pool["length_over_1_m"], 1),
+                    "",
+                    "",
+                    fmt(pool["drivability_problems"], 0),
+                ]
+            )
+        )
+    return lines
+
+
+def drivability_list(runs: Sequence[Run], *, per_scenario: int = 10) -> list[str]:
+    """Where a simulated car following our lanes would jump (the first few per scenario)."""
+    out = []
+    for run in runs:
+        issues = (run.ours or {}).get("drivability_issues") or []
+        out += [f"- {run.scenario}: {text}" for text in issues[:per_scenario]]
+        if len(issues) > per_scenario:
+            out.append(f"- {run.scenario}: … and {len(issues) - per_scenario} more")
+    return out or ["(none in our maps)"]
+
+
 def table_runs(runs: Sequence[Run]) -> list[str]:
     head = [
         "scenario",
@@ -642,6 +747,24 @@ def render(runs: Sequence[Run], *, argv: Sequence[str], netconvert_version: str)
         f"1 m, so every map is also evaluated with a {WIDE_RADIUS_M:g} m radius.",
         "",
         *table_baselines(runs),
+        "",
+        "## All points: what the 1 m protocol hides",
+        "",
+        "Every sample (0.5 m) of every road of the map, junction roads included, and its "
+        "distance to the nearest reference line of any reference road, with no radius: a "
+        "stretch placed a lane off, a road the reference lacks, a misplaced ramp all count. "
+        "p99: 99th percentile; > 0.5 m / > 1 m: metres of the map's reference lines farther "
+        "than that; worst stretch: the longest run farther than 0.5 m (road id, s range). "
+        "Lane borders paired from the left at every sample. Drivability (CARLA-style, "
+        "`lidar2xodr.evaluation.drivability`): every driving lane sampled along its centre "
+        "every 2 m and followed through lane, road and junction links; a problem is two "
+        "consecutive samples more than 3 m apart (or a link that does not resolve).",
+        "",
+        *table_all_points(runs),
+        "",
+        "Drivability problems of our maps:",
+        "",
+        *drivability_list(runs),
         "",
         "## Reproducibility: our maps of two drives of the same road",
         "",
