@@ -205,7 +205,7 @@ def _jumps(
 ) -> list[DrivabilityProblem]:
     xyz = _centre_xyz(road, k, lane_id, s_m)
     step = np.linalg.norm(np.diff(xyz, axis=0), axis=1)
-    bad = np.flatnonzero(~(step <= limit_m))  # NaN (a lane without width) counts too
+    bad = np.flatnonzero(~(step <= limit_m))  # NaN (an inner lane id missing) counts too
     return [
         DrivabilityProblem(JUMP, road.id, lane_id, float(s_m[i]), float(step[i]), road.id, lane_id)
         for i in bad
