@@ -7,19 +7,23 @@ Heavy imports live inside the commands (fast ``--help``). Only this module maps
 
 from __future__ import annotations
 
-import json
 import logging
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import click
 
 from lidar2xodr import __version__
+from lidar2xodr.cli.output import (
+    ProgressReporter,
+    echo_inspect,
+    echo_json,
+    echo_run_summary,
+    echo_table,
+    worst_stretch,
+)
 from lidar2xodr.errors import Lidar2XodrError
-
-if TYPE_CHECKING:
-    from lidar2xodr.evaluation.metrics import Evaluation
 
 EXIT_INPUT = 2
 log = logging.getLogger("lidar2xodr")
@@ -54,27 +58,6 @@ def main(ctx: click.Context, debug: bool, quiet: bool) -> None:
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
     for noisy in ("distributed", "matplotlib", "PIL", "fsspec", "asyncio", "tornado"):
         logging.getLogger(noisy).setLevel(max(level, logging.WARNING))
-
-
-def echo_json(data: Any) -> None:
-    """Machine output: sorted keys, stable floats."""
-    click.echo(json.dumps(data, indent=2, sort_keys=True, default=str))
-
-
-def echo_table(rows: Sequence[Sequence[Any]], header: Sequence[str]) -> None:
-    """A plain aligned text table."""
-    cells = [[str(h) for h in header], *[[_cell(v) for v in row] for row in rows]]
-    widths = [max(len(r[i]) for r in cells) for i in range(len(header))]
-    for n, row in enumerate(cells):
-        click.echo("  ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)).rstrip())
-        if n == 0:
-            click.echo("  ".join("-" * w for w in widths))
-
-
-def _cell(value: Any) -> str:
-    if isinstance(value, float):
-        return f"{value:.3f}"
-    return str(value)
 
 
 existing_path = click.Path(exists=True, path_type=Path)
@@ -178,57 +161,7 @@ def inspect_cmd(
     if as_json:
         echo_json(report)
         return
-    _echo_inspect(report)
-
-
-def _echo_inspect(report: dict[str, Any]) -> None:
-    gnss, lidar, ext = report["gnss"], report["lidar"], report["extrinsic"]
-    echo_table(
-        [(t["name"], t["type"], t["count"], t["rate_hz"]) for t in report["topics"]],
-        ("topic", "type", "count", "rate_hz"),
-    )
-    ppf = lidar["points_per_frame"]
-    box = gnss["bbox_deg"]
-    extrinsic = (
-        f"{ext['parent']} <- {ext['child']} ({ext['source']}) t={ext['translation_m']}"
-        if ext["found"]
-        else f"NOT FOUND: {ext['problem']}"
-    )
-    rows = [
-        ("bags", ", ".join(report["bags"])),
-        ("duration_s", report["duration_s"]),
-        ("distance_m", gnss["distance_m"]),
-        ("pose source", report["pose_source"]),
-        (
-            "gnss",
-            f"{gnss['fixes']} fixes, {gnss['rate_hz']:.2f} Hz, {gnss['gaps']} gaps, "
-            f"max interval {gnss['max_gap_s']:.2f} s",
-        ),
-        ("lidar", f"{lidar['topic']}: {lidar['frames']} frames, {lidar['points']} points"),
-        ("points/frame", f"min {ppf['min']} mean {ppf['mean']:.1f} max {ppf['max']}"),
-        ("fields", ", ".join(lidar["fields"])),
-        ("per-point time", "yes" if lidar["per_point_time"] else "no"),
-        ("dropped non-finite", lidar["dropped_nonfinite"]),
-        ("extrinsic", extrinsic),
-        ("bbox lat", f"{box['lat_min']:.7f} .. {box['lat_max']:.7f}"),
-        ("bbox lon", f"{box['lon_min']:.7f} .. {box['lon_max']:.7f}"),
-    ]
-    click.echo("")
-    echo_table(rows, ("item", "value"))
-    if "profile" in report:
-        choice = report["profile"]
-        click.echo("")
-        click.echo(
-            f"profile: {choice['profile'] or 'none shipped (give --profile)'} "
-            f"(OSM country {choice['osm_country'] or 'unknown'})"
-        )
-    if "osm" in report:
-        click.echo("")
-        tags = ("highway", "ref", "lanes", "oneway", "maxspeed")
-        echo_table(
-            [(w["id"], *(w["tags"].get(k, "") for k in tags)) for w in report["osm"]],
-            ("way", *tags),
-        )
+    echo_inspect(report)
 
 
 # @simulate
@@ -348,39 +281,6 @@ def segment_cmd(
     )
 
 
-class ProgressReporter:
-    """``progress(stage, done, total)``: a tqdm bar on a terminal, else a log line per 10 %."""
-
-    def __init__(self) -> None:
-        import sys
-
-        self._terminal = sys.stderr.isatty()
-        self._bars: dict[str, Any] = {}
-        self._logged: dict[str, int] = {}
-
-    def __enter__(self) -> ProgressReporter:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        for bar in self._bars.values():
-            bar.close()
-
-    def __call__(self, stage: str, done: float, total: float) -> None:
-        if self._terminal:
-            from tqdm import tqdm
-
-            bar = self._bars.get(stage)
-            if bar is None:
-                bar = self._bars[stage] = tqdm(total=round(total, 1), desc=stage, leave=False)
-            bar.n = round(done, 1)
-            bar.refresh()
-            return
-        tenth = int(10 * done / total) if total > 0 else 10
-        if tenth > self._logged.get(stage, -1):
-            self._logged[stage] = tenth
-            log.info("%s: %d %%", stage, 10 * tenth)
-
-
 # @segment-plot
 @main.command("segment-plot")
 @click.argument("workspace", type=existing_path)
@@ -458,33 +358,6 @@ def build_cmd(
         return
     echo_run_summary(stats)
     click.echo(f"wrote {out}" + (f" and {scenario_out}" if scenario_out else ""))
-
-
-def echo_run_summary(stats: Any) -> None:
-    """The closing summary of a run (paper IV: success rate, processing time)."""
-    echo_table(
-        [
-            ("profile", stats.profile),
-            ("segments", stats.segments),
-            (
-                "done / flagged / failed / manual",
-                f"{stats.done} / {stats.flagged} / {stats.failed} / {stats.manual}",
-            ),
-            ("length driven (m)", stats.driven_length_m),
-            ("length converted (m)", stats.converted_length_m),
-            ("success rate by distance", f"{100 * stats.success_rate:.1f} %"),
-            ("driving time (s)", stats.driving_time_s),
-            ("processing time (s)", stats.processing_time_s),
-            *((f"  {stage} (s)", t) for stage, t in stats.stage_time_s.items()),
-            ("real-time factor", f"{stats.real_time_factor:.3f}"),
-            ("peak memory (MB)", stats.peak_memory_mb),
-        ],
-        ("run", "value"),
-    )
-    for segment_id, reason in stats.failed_reasons.items():
-        click.echo(f"failed  {segment_id}: {reason}")
-    for segment_id, reasons in stats.flagged_reasons.items():
-        click.echo(f"flagged {segment_id}: {'; '.join(reasons)}")
 
 
 # @export
@@ -566,7 +439,7 @@ def evaluate_cmd(
               "border RMSE all m", "worst stretch > 0.5 m", "drivability problems"]  # fmt: skip
     table = [
         [name, e.rmse_all_m, e.p99_m, e.max_m, e.length_over_0_5_m, e.length_over_1_m,
-         e.lane_border_rmse_all_m, _worst_stretch(e), e.drivability_problems]
+         e.lane_border_rmse_all_m, worst_stretch(e), e.drivability_problems]
         for name, e in rows
     ]  # fmt: skip
     echo_table(table, header)
@@ -577,14 +450,6 @@ def evaluate_cmd(
             continue
         for issue in e.drivability_issues:
             click.echo(f"{name}: drivability (step {e.drivability_step_m:g} m): {issue}")
-
-
-def _worst_stretch(e: Evaluation) -> str:
-    """``road 3 s 120.0-190.0 (70.0 m)``, or "none"."""
-    if e.worst_stretch_road is None:
-        return "none"
-    s0, s1 = e.worst_stretch_s_m
-    return f"road {e.worst_stretch_road} s {s0:.1f}-{s1:.1f} ({e.worst_stretch_length_m:.1f} m)"
 
 
 # @demo
