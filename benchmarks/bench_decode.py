@@ -23,8 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
+from lidar2xodr.io.bag import DriveReader, decode_pointcloud2
 from lidar2xodr.io.bag_writer import BagWriter
-from lidar2xodr.io.rosbag import DriveReader, decode_pointcloud2
 from lidar2xodr.model import LidarFrame
 
 HERE = Path(__file__).resolve().parent

@@ -48,8 +48,8 @@ import numpy as np
 
 from lidar2xodr.config import Config, load_config
 from lidar2xodr.geo import LocalFrame, trajectory_to_map
+from lidar2xodr.io.bag import DriveReader
 from lidar2xodr.io.osm import read_osm
-from lidar2xodr.io.rosbag import DriveReader
 from lidar2xodr.model import IntArray, OsmNetwork, PoseSeries
 from lidar2xodr.pipeline.stages import match_poses
 from lidar2xodr.segmentation.matching import edge_coordinates

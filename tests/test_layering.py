@@ -93,8 +93,8 @@ def test_a_sideways_or_upward_import_is_caught(tmp_path: Path) -> None:
     ]
 
 
-#: Modules waiting for their split: io/rosbag.py is split per format by the rigs issue (15).
-WAITING = frozenset({"io/rosbag.py"})
+#: Modules waiting for their split (none: io/rosbag.py became io/bag/ in issue 15).
+WAITING: frozenset[str] = frozenset()
 
 
 @pytest.mark.parametrize("limit", [700])

@@ -142,7 +142,7 @@ def test_input_errors_name_the_problem(
     far.write_text(osm.read_text().replace('lon="9.', 'lon="11.'))
     with pytest.raises(InputError, match=re.escape(f"no timestep matched an OSM edge of {far}")):
         segment_drive([bag], far, tmp_path / "ws", config=config)
-    from lidar2xodr.io.rosbag import DriveReader
+    from lidar2xodr.io.bag import DriveReader
 
     def no_fix(self: DriveReader) -> Trajectory:
         return empty_trajectory

@@ -154,7 +154,7 @@ def inspect_cmd(
     calib: Path | None,
 ) -> None:
     """Summarise a drive: topics, LiDAR, GNSS, extrinsic (and OSM ways near it)."""
-    from lidar2xodr.io.rosbag import inspect_drive
+    from lidar2xodr.io.bag import inspect_drive
 
     report = inspect_drive(
         bags,

@@ -9,8 +9,8 @@ import pytest
 from rosbags.highlevel import AnyReader
 
 from lidar2xodr.errors import BagError
+from lidar2xodr.io.bag import DriveReader
 from lidar2xodr.io.bag_writer import LIVOX_POINT_STEP, BagWriter
-from lidar2xodr.io.rosbag import DriveReader
 from lidar2xodr.model import DetectedObject, LidarFrame, Transform
 
 T0_NS = 1_700_000_000_000_000_000  # a multiple of 256: exact in float64

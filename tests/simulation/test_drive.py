@@ -17,7 +17,7 @@ from rosbags.highlevel import AnyReader
 
 from lidar2xodr.errors import InputError
 from lidar2xodr.geo import LocalFrame
-from lidar2xodr.io.rosbag import make_typestore
+from lidar2xodr.io.bag.typestore import make_typestore
 from lidar2xodr.model import FloatArray, IntArray, quat_to_matrix
 from lidar2xodr.simulation.drive import DriveParams, simulate_ego, write_drive
 from lidar2xodr.simulation.gnss import GnssParams

@@ -13,8 +13,8 @@ from click.testing import CliRunner
 from lidar2xodr.cli import main
 from lidar2xodr.errors import InputError
 from lidar2xodr.geometry import road_xyz, sample_plan_view
+from lidar2xodr.io.bag import DriveReader
 from lidar2xodr.io.opendrive import read_opendrive, write_opendrive
-from lidar2xodr.io.rosbag import DriveReader
 from lidar2xodr.simulation.drive import EgoTruth
 from lidar2xodr.simulation.road import build_road, main_road_ranges
 from lidar2xodr.simulation.scenarios import get_scenario, list_scenarios, scenario_names

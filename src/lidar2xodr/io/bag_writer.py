@@ -1,6 +1,6 @@
 """Write a drive the way a test vehicle records it (ROS 2 sqlite3 / MCAP, or ROS 1).
 
-The counterpart of :mod:`lidar2xodr.io.rosbag` for the simulator and the tests: the data of
+The counterpart of :mod:`lidar2xodr.io.bag` for the simulator and the tests: the data of
 paper III-A (Livox LiDAR, GNSS fix, INS orientation, optional odometry, objects of a series
 sensor, the static extrinsic on ``/tf_static``) serialised with ``rosbags``.
 
@@ -50,7 +50,7 @@ from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as Writer2
 
 from lidar2xodr.errors import BagError
-from lidar2xodr.io.rosbag import make_typestore
+from lidar2xodr.io.bag.typestore import make_typestore
 from lidar2xodr.model import DetectedObject, FloatArray, LidarFrame, Transform
 
 log = logging.getLogger(__name__)

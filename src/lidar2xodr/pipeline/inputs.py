@@ -1,6 +1,6 @@
 """The drive's inputs as the conductor needs them: every bag's poses before its LiDAR, the
 fingerprint that decides whether a workspace can be reused, and the LiDAR frames streamed
-from the bag readers (:mod:`lidar2xodr.io.rosbag`)."""
+from the bag readers (:mod:`lidar2xodr.io.bag`)."""
 
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ from lidar2xodr.model import LidarFrame, Trajectory, Transform
 from lidar2xodr.segmentation.workspace import Workspace
 
 if TYPE_CHECKING:
-    from lidar2xodr.io.rosbag import DriveReader
+    from lidar2xodr.io.bag import DriveReader
 
 #: Topic role -> topic name given by the user (None: chosen by the reader).
 Topics = Mapping[str, str | None]
@@ -52,7 +52,7 @@ def lidar_frames(bag: Path, topics: Topics, calib: Path | None) -> Iterator[Lida
 
 
 def _reader(bag: Path, topics: Topics, calib: Path | None) -> DriveReader:
-    from lidar2xodr.io.rosbag import DriveReader
+    from lidar2xodr.io.bag import DriveReader
 
     return DriveReader(
         [bag],

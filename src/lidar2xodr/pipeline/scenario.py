@@ -24,9 +24,9 @@ def write_drive_scenario(
     the map's own projection; the map referenced relative to ``out``. Returns the number of
     entities written."""
     from lidar2xodr.export.scenario import build_scenario
+    from lidar2xodr.io.bag import DriveReader
     from lidar2xodr.io.opendrive import read_opendrive
     from lidar2xodr.io.openscenario import write_scenario
-    from lidar2xodr.io.rosbag import DriveReader
 
     header = read_opendrive(xodr).header
     try:

@@ -15,8 +15,8 @@ from rosbags.rosbag2 import Writer as Writer2
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from lidar2xodr.errors import BagError
+from lidar2xodr.io.bag import DriveReader, decode_pointcloud2
 from lidar2xodr.io.bag_writer import BagWriter
-from lidar2xodr.io.rosbag import DriveReader, decode_pointcloud2
 from lidar2xodr.model import LidarFrame, Transform
 
 T0_NS = 1_650_000_000_123_456_789

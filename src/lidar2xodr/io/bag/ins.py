@@ -1,0 +1,118 @@
+"""GNSS/INS poses: NavSatFix positions, Imu orientations, nav_msgs/Odometry (paper III-A).
+
+Each reader takes the (msgtype, bag time ns, message) stream of its topic; ``where`` names
+the bag and topic in errors (``"<bag>: IMU topic /imu"``). Orientations are ENU
+quaternions (x, y, z, w), REP-103.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from typing import Any
+
+import numpy as np
+
+from lidar2xodr.errors import BagError
+from lidar2xodr.io.bag.typestore import stamp_ns as _stamp_ns
+from lidar2xodr.model import FloatArray, IntArray, Trajectory
+
+BASE_FRAME = "base_link"
+
+#: (msgtype, bag time ns, message) of one topic, in time order
+Messages = Iterable[tuple[str, int, Any]]
+
+
+def read_fixes(
+    messages: Messages, *, where: str
+) -> tuple[IntArray, FloatArray, FloatArray, FloatArray, FloatArray, str]:
+    """Valid fixes sorted by header time: time ns, lat deg, lon deg, alt m, sigma m, frame_id.
+
+    Fixes with status NO_FIX or non-finite values are dropped. ``sigma`` is the mean of the
+    east and north standard deviations of the covariance (NaN if unknown).
+    """
+    rows: list[tuple[int, float, float, float, float]] = []
+    frame_id = BASE_FRAME
+    for _, bag_ns, msg in messages:
+        values = (msg.latitude, msg.longitude, msg.altitude)
+        if int(msg.status.status) < 0 or not all(math.isfinite(v) for v in values):
+            continue
+        cov = msg.position_covariance
+        sigma = math.sqrt(max(cov[0], 0.0)) / 2 + math.sqrt(max(cov[4], 0.0)) / 2
+        if int(msg.position_covariance_type) == 0:
+            sigma = math.nan
+        rows.append((_stamp_ns(msg.header.stamp) or bag_ns, *values, sigma))
+        frame_id = str(msg.header.frame_id) or frame_id
+    if not rows:
+        msg_ = f"{where} has no valid fix"
+        raise BagError(msg_)
+    rows.sort(key=lambda r: r[0])
+    time_ns = np.array([r[0] for r in rows], dtype=np.int64)
+    table = np.array([r[1:] for r in rows], dtype=np.float64)
+    lat, lon, alt, sigma_m = (table[:, i].copy() for i in range(4))
+    return time_ns, lat, lon, alt, sigma_m, frame_id
+
+
+def imu_orientation(messages: Messages, at_ns: IntArray, *, where: str) -> FloatArray:
+    """IMU orientation slerped to ``at_ns`` (held at the ends), (N, 4) xyzw."""
+    from scipy.spatial.transform import Rotation, Slerp
+
+    times: list[int] = []
+    quats: list[tuple[float, float, float, float]] = []
+    for _, bag_ns, msg in messages:
+        q = msg.orientation
+        quat = (float(q.x), float(q.y), float(q.z), float(q.w))
+        if all(math.isfinite(v) for v in quat) and any(quat):
+            times.append(_stamp_ns(msg.header.stamp) or bag_ns)
+            quats.append(quat)
+    if not times:
+        msg_ = f"{where} has no valid orientation"
+        raise BagError(msg_)
+    order = np.argsort(np.array(times), kind="stable")
+    t_ns = np.array(times, dtype=np.int64)[order]
+    t_ns, unique = np.unique(t_ns, return_index=True)
+    q_arr = np.array(quats)[order][unique]
+    if t_ns.size == 1:
+        return np.repeat(q_arr / np.linalg.norm(q_arr), at_ns.size, axis=0)
+    rel_s = (t_ns - t_ns[0]) / 1e9
+    at_s = np.clip((at_ns - t_ns[0]) / 1e9, 0.0, rel_s[-1])
+    out: FloatArray = Slerp(rel_s, Rotation.from_quat(q_arr))(at_s).as_quat()
+    # keep the sign convention of the samples (w >= 0 where the input had it)
+    return out
+
+
+def odometry_trajectory(
+    messages: Messages, origin: tuple[float, float, float], *, where: str
+) -> Trajectory:
+    """Poses of nav_msgs/Odometry in the local tmerc at ``origin`` (lat, lon, alt)."""
+    from lidar2xodr.geo import LocalFrame
+
+    rows = []
+    for _, bag_ns, msg in messages:
+        p, q = msg.pose.pose.position, msg.pose.pose.orientation
+        rows.append((_stamp_ns(msg.header.stamp) or bag_ns, p.x, p.y, p.z, q.x, q.y, q.z, q.w))
+    if not rows:
+        msg_ = f"{where} has no messages"
+        raise BagError(msg_)
+    rows.sort(key=lambda r: r[0])
+    arr = np.array([r[1:] for r in rows], dtype=np.float64)
+    lat0, lon0, alt0 = origin
+    lat, lon = LocalFrame(lat0, lon0).to_latlon(arr[:, 0], arr[:, 1])
+    quat = arr[:, 3:7] / np.linalg.norm(arr[:, 3:7], axis=1, keepdims=True)
+    time_ns = np.array([r[0] for r in rows], dtype=np.int64)
+    sigma = np.full(time_ns.size, np.nan)
+    return Trajectory(time_ns, lat, lon, alt0 + arr[:, 2], quat, sigma, BASE_FRAME, "odometry")
+
+
+def track_orientation(lat_deg: FloatArray, lon_deg: FloatArray) -> FloatArray:
+    """Yaw-only ENU quaternions from the GNSS track (used when there is no IMU)."""
+    east = (
+        np.gradient(np.radians(lon_deg)) * np.cos(np.radians(lat_deg))
+        if lat_deg.size > 1
+        else np.zeros(1)
+    )
+    north = np.gradient(np.radians(lat_deg)) if lat_deg.size > 1 else np.zeros(1)
+    yaw = np.arctan2(north, east)
+    return np.stack(
+        [np.zeros_like(yaw), np.zeros_like(yaw), np.sin(yaw / 2), np.cos(yaw / 2)], axis=1
+    )

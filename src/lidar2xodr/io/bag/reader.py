@@ -1,0 +1,382 @@
+"""The drive reader: one or more bags opened with rosbags, streamed in time order (paper III-A).
+
+Everything streams through :class:`rosbags.highlevel.AnyReader`; no reader keeps more than
+one message (plus the small pose topics) in memory. Times are integer nanoseconds since the
+Unix epoch. The message readers live in their own modules: :mod:`.lidar`, :mod:`.ins`,
+:mod:`.transforms`, :mod:`.objects`; the topic choice in :mod:`.topics`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import sqlite3
+import struct
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from types import TracebackType
+from typing import Any, Self
+
+from rosbags.highlevel import AnyReader, AnyReaderError
+from rosbags.rosbag1 import ReaderError as Reader1Error
+from rosbags.rosbag2 import ReaderError as Reader2Error
+from rosbags.serde import SerdeError
+from rosbags.typesys import TypesysError
+
+from lidar2xodr.errors import BagError
+from lidar2xodr.io.bag.ins import (
+    BASE_FRAME,
+    imu_orientation,
+    odometry_trajectory,
+    read_fixes,
+    track_orientation,
+)
+from lidar2xodr.io.bag.lidar import decode_custom_msg, decode_pointcloud2
+from lidar2xodr.io.bag.objects import detected_object
+from lidar2xodr.io.bag.topics import (
+    ROLE_TYPES,
+    TopicInfo,
+    TopicSelection,
+    listing,
+    pick_topic,
+    rate_hz,
+)
+from lidar2xodr.io.bag.transforms import chain, static_edges
+from lidar2xodr.io.bag.typestore import POINTCLOUD2, TFMESSAGE, make_typestore, stamp_ns
+from lidar2xodr.io.calib import read_calib
+from lidar2xodr.model import DetectedObject, FloatArray, IntArray, LidarFrame, Trajectory, Transform
+
+log = logging.getLogger(__name__)
+
+#: what rosbags, sqlite3 and the MCAP/zstd readers raise on unreadable or corrupt bags
+ROSBAGS_ERRORS: tuple[type[BaseException], ...] = (
+    AnyReaderError,
+    Reader1Error,
+    Reader2Error,
+    SerdeError,
+    TypesysError,
+    sqlite3.Error,
+    struct.error,
+    OSError,
+    EOFError,
+    KeyError,
+    IndexError,
+    ValueError,
+    AssertionError,
+)
+
+
+class DriveReader:
+    """Streaming reader of one drive recorded in one or more bags (paper III-A input).
+
+    ``paths``: one ROS 2 bag folder (sqlite3 or MCAP) or ROS 1 ``.bag`` files. Topics are
+    auto-detected by message type (the one with most messages wins); ``*_topic`` overrides
+    win and must exist. ``calib``: YAML of :mod:`lidar2xodr.io.calib`, used when given.
+    ``odom_origin``: (lat_deg, lon_deg, alt_m) of the odometry frame origin; only then is
+    ``nav_msgs/Odometry`` accepted as pose source (without NavSatFix): its frame is taken
+    as the local transverse Mercator (scale 1) at that origin, x east, y north, z up —
+    the ENU tangent plane to millimetres over a few km.
+
+    The bags are opened in ``__init__`` (so ``topics``, ``selection``, ``start_ns``,
+    ``end_ns`` are available) and closed by ``close()`` / the ``with`` block.
+    """
+
+    def __init__(
+        self,
+        paths: Sequence[Path],
+        *,
+        lidar_topic: str | None = None,
+        fix_topic: str | None = None,
+        imu_topic: str | None = None,
+        odom_topic: str | None = None,
+        objects_topic: str | None = None,
+        calib: Path | None = None,
+        require_lidar: bool = True,
+        require_pose: bool = True,
+        odom_origin: tuple[float, float, float] | None = None,
+    ) -> None:
+        self.paths = tuple(Path(p) for p in paths)
+        self.name = ", ".join(str(p) for p in self.paths) or "<no bag>"
+        self.calib = calib
+        self.odom_origin = odom_origin
+        self._reader: AnyReader | None = open_any_reader(self.paths, self.name)
+        try:
+            self._setup(
+                {
+                    "lidar": lidar_topic,
+                    "fix": fix_topic,
+                    "imu": imu_topic,
+                    "odometry": odom_topic,
+                    "objects": objects_topic,
+                },
+                require_lidar=require_lidar,
+                require_pose=require_pose,
+            )
+        except BaseException:
+            self.close()
+            raise
+
+    def _setup(
+        self, overrides: dict[str, str | None], *, require_lidar: bool, require_pose: bool
+    ) -> None:
+        reader = self._reader
+        assert reader is not None
+        self.start_ns = int(reader.start_time) if reader.message_count else 0
+        self.end_ns = int(reader.end_time) if reader.message_count else 0
+        duration_s = max(self.end_ns - self.start_ns, 1) / 1e9
+        self.topics = tuple(
+            TopicInfo(
+                name, info.msgtype or "", int(info.msgcount), rate_hz(info.msgcount, duration_s)
+            )
+            for name, info in sorted(reader.topics.items())
+        )
+        chosen = {role: self._pick(role, overrides[role]) for role in ROLE_TYPES}
+        self.selection = TopicSelection(**chosen)
+        if require_lidar and self.selection.lidar is None:
+            kinds = "sensor_msgs/PointCloud2 or Livox CustomMsg"
+            msg = f"{self.name}: no LiDAR topic ({kinds}); {self._listing()}"
+            raise BagError(msg)
+        if require_pose:
+            self.pose_source()
+
+    def _listing(self) -> str:
+        return listing(self.topics)
+
+    def _pick(self, role: str, override: str | None) -> str | None:
+        return pick_topic(self.topics, role, override, where=self.name)
+
+    def pose_source(self) -> str:
+        """``"navsatfix+imu"``, ``"navsatfix"`` (heading from the track) or ``"odometry"``."""
+        sel = self.selection
+        if sel.fix is not None:
+            return "navsatfix+imu" if sel.imu is not None else "navsatfix"
+        if sel.odometry is not None and self.odom_origin is not None:
+            return "odometry"
+        if sel.odometry is not None:
+            msg = (
+                f"{self.name}: no GNSS (sensor_msgs/NavSatFix) topic; odometry {sel.odometry} "
+                "is in a map frame of unknown geodetic origin, give it with "
+                "--odom-origin LAT,LON,ALT"
+            )
+            raise BagError(msg)
+        msg = f"{self.name}: no GNSS (sensor_msgs/NavSatFix) or odometry topic; {self._listing()}"
+        raise BagError(msg)
+
+    # ------------------------------------------------------------------ context manager
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Close the bags (idempotent)."""
+        reader, self._reader = self._reader, None
+        if reader is not None:
+            with contextlib.suppress(*ROSBAGS_ERRORS):
+                reader.close()
+
+    # ------------------------------------------------------------------ streaming
+    def _messages(
+        self, topic: str, start_ns: int | None = None, end_ns: int | None = None
+    ) -> Iterator[tuple[str, int, Any]]:
+        """(msgtype, bag time ns, message) of ``topic`` in time order; errors as BagError."""
+        if self._reader is None:
+            msg = f"{self.name}: reader is closed"
+            raise BagError(msg)
+        reader = self._reader
+        conns = [c for c in reader.connections if c.topic == topic]
+        if not conns:
+            return
+        try:
+            for conn, time_ns, raw in reader.messages(
+                connections=conns, start=start_ns, stop=end_ns
+            ):
+                yield conn.msgtype, int(time_ns), reader.deserialize(raw, conn.msgtype)
+        except BagError:
+            raise
+        except ROSBAGS_ERRORS as err:
+            msg = f"{self.name}: cannot read {topic}: {err}"
+            raise BagError(msg) from err
+
+    def iter_lidar_frames(
+        self, start_ns: int | None = None, end_ns: int | None = None
+    ) -> Iterator[LidarFrame]:
+        """LiDAR frames in time order (bag time in [start_ns, end_ns)), one message at a time."""
+        topic = self.selection.lidar
+        if topic is None:
+            msg = f"{self.name}: no LiDAR topic; {self._listing()}"
+            raise BagError(msg)
+        where = f"{self.name} {topic}"
+        for msgtype, _, msg in self._messages(topic, start_ns, end_ns):
+            if msgtype == POINTCLOUD2:
+                xyz, intensity, time_ns, has_time, dropped = decode_pointcloud2(msg, where=where)
+            else:
+                xyz, intensity, time_ns, has_time, dropped = decode_custom_msg(msg)
+            if dropped:
+                log.debug("%s: dropped %d non-finite points", where, dropped)
+            yield LidarFrame(
+                stamp_ns(msg.header.stamp),
+                xyz,
+                intensity,
+                time_ns,
+                str(msg.header.frame_id),
+                has_time,
+                dropped,
+            )
+
+    def lidar_frame_id(self) -> str:
+        """``header.frame_id`` of the first LiDAR message."""
+        topic = self.selection.lidar
+        if topic is None:
+            msg = f"{self.name}: no LiDAR topic; {self._listing()}"
+            raise BagError(msg)
+        for _, _, msg in self._messages(topic):
+            return str(msg.header.frame_id)
+        msg = f"{self.name}: LiDAR topic {topic} has no messages"
+        raise BagError(msg)
+
+    def lidar_fields(self) -> tuple[str, ...]:
+        """Point field names of the first LiDAR message (PointCloud2 fields or CustomPoint)."""
+        topic = self.selection.lidar
+        if topic is None:
+            return ()
+        for msgtype, _, msg in self._messages(topic):
+            if msgtype == POINTCLOUD2:
+                return tuple(str(f.name) for f in msg.fields)
+            return ("offset_time", "x", "y", "z", "reflectivity", "tag", "line")
+        return ()
+
+    # ------------------------------------------------------------------ poses
+    def read_trajectory(self) -> Trajectory:
+        """GNSS/INS poses of base_link, sorted by time (header stamps).
+
+        NavSatFix gives position (fixes with status NO_FIX or non-finite values are dropped),
+        the IMU orientation (ENU, REP-103) is slerped to the fix times (held at the ends);
+        without an IMU the heading follows the GNSS track. ``position_sigma_m`` is the mean of
+        the east and north standard deviations of the covariance (NaN if unknown). Odometry
+        (with ``odom_origin``) is converted as described in the class docstring.
+        """
+        source = self.pose_source()
+        if source == "odometry":
+            return self._odometry_trajectory()
+        return self._fix_trajectory(with_imu=source == "navsatfix+imu")
+
+    def _fix_trajectory(self, *, with_imu: bool) -> Trajectory:
+        fix = self.selection.fix
+        assert fix is not None
+        time_ns, lat, lon, alt, sigma_m, frame_id = read_fixes(
+            self._messages(fix), where=f"{self.name}: GNSS topic {fix}"
+        )
+        orientation = self._imu_orientation(time_ns) if with_imu else track_orientation(lat, lon)
+        source = "navsatfix+imu" if with_imu else "navsatfix"
+        return Trajectory(time_ns, lat, lon, alt, orientation, sigma_m, frame_id, source)
+
+    def _imu_orientation(self, at_ns: IntArray) -> FloatArray:
+        imu = self.selection.imu
+        assert imu is not None
+        return imu_orientation(self._messages(imu), at_ns, where=f"{self.name}: IMU topic {imu}")
+
+    def _odometry_trajectory(self) -> Trajectory:
+        odom = self.selection.odometry
+        assert odom is not None and self.odom_origin is not None
+        return odometry_trajectory(
+            self._messages(odom), self.odom_origin, where=f"{self.name}: odometry topic {odom}"
+        )
+
+    # ------------------------------------------------------------------ extrinsic
+    def extrinsic(self) -> Transform:
+        """base_link <- LiDAR frame: the ``--calib`` YAML if given, else ``/tf_static``.
+
+        Static transforms are chained through intermediate frames (e.g. base_link -> roof ->
+        livox_frame), also across branches of the tf tree via their common ancestor.
+        """
+        lidar_frame = self.lidar_frame_id()
+        if self.calib is not None:
+            calib = read_calib(self.calib)
+            if calib.child != lidar_frame:
+                log.warning(
+                    "%s: calibration child %s differs from LiDAR frame %s",
+                    self.calib,
+                    calib.child,
+                    lidar_frame,
+                )
+            return calib
+        if lidar_frame == BASE_FRAME:
+            return Transform.identity()
+        edges = self._static_transforms()
+        found = chain(edges, BASE_FRAME, lidar_frame)
+        if found is None:
+            known = ", ".join(f"{t.parent}->{t.child}" for t in edges.values()) or "none"
+            msg = (
+                f"{self.name}: no transform {BASE_FRAME} <- {lidar_frame} on /tf_static "
+                f"(static transforms: {known}) and no --calib file given"
+            )
+            raise BagError(msg)
+        return found
+
+    def _static_transforms(self) -> dict[str, Transform]:
+        """child frame -> Transform(parent <- child) from every tf_static message."""
+        tf_topics = [t.name for t in self.topics if t.msgtype == TFMESSAGE and "static" in t.name]
+        edges: dict[str, Transform] = {}
+        for topic in tf_topics:
+            edges.update(static_edges(self._messages(topic)))
+        return edges
+
+    # ------------------------------------------------------------------ objects
+    def iter_objects(self) -> Iterator[tuple[int, list[DetectedObject]]]:
+        """(header time ns, objects in the message frame) of ``vision_msgs/Detection3DArray``.
+
+        Yaw from the box orientation, size = (length, width, height), class from the first
+        hypothesis; the message has no velocity, so ``velocity_mps`` is NaN.
+        """
+        topic = self.selection.objects
+        if topic is None:
+            return
+        for _, bag_ns, msg in self._messages(topic):
+            time_ns = stamp_ns(msg.header.stamp) or bag_ns
+            yield time_ns, [detected_object(time_ns, det) for det in msg.detections]
+
+
+def open_any_reader(paths: tuple[Path, ...], name: str) -> AnyReader:
+    """Open the bags; every failure becomes ``BagError("<path>: ...")``."""
+    if not paths:
+        msg = "no bag given"
+        raise BagError(msg)
+    for path in paths:
+        if not path.exists():
+            msg = f"{path}: no such file or folder"
+            raise BagError(msg)
+    ros1 = [p.suffix == ".bag" for p in paths]
+    if any(ros1) and not all(ros1):
+        msg = f"{name}: cannot mix ROS 1 .bag files and ROS 2 bags"
+        raise BagError(msg)
+    if not ros1[0] and len(paths) > 1:
+        msg = f"{name}: give one ROS 2 bag folder at a time"
+        raise BagError(msg)
+    path = paths[0]
+    if not ros1[0] and path.is_file():
+        msg = f"{path}: not a bag (give a ROS 2 bag folder with metadata.yaml or a ROS 1 .bag file)"
+        raise BagError(msg)
+    if path.is_dir() and not (path / "metadata.yaml").exists():
+        msg = f"{path}: not a bag (ROS 2 bag folder without metadata.yaml)"
+        raise BagError(msg)
+    try:
+        reader = AnyReader(list(paths), default_typestore=make_typestore(ros1=ros1[0]))
+        reader.open()
+    except BagError:
+        raise
+    except ROSBAGS_ERRORS as err:
+        msg = f"{name}: not a readable bag ({_short(err)})"
+        raise BagError(msg) from err
+    return reader
+
+
+def _short(err: BaseException) -> str:
+    text = str(err).strip().splitlines()
+    return text[0] if text else type(err).__name__

@@ -1,0 +1,150 @@
+"""``lidar2xodr inspect``: a JSON-ready summary of a drive (topics, LiDAR, GNSS, extrinsic)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from lidar2xodr.errors import BagError
+from lidar2xodr.io.bag.reader import DriveReader
+from lidar2xodr.io.bag.topics import TopicSelection
+from lidar2xodr.model import Trajectory
+
+
+def inspect_drive(
+    paths: Sequence[Path],
+    *,
+    lidar_topic: str | None = None,
+    fix_topic: str | None = None,
+    imu_topic: str | None = None,
+    calib: Path | None = None,
+    osm: Path | None = None,
+    osm_radius_m: float = 50.0,
+    gap_factor: float = 2.0,
+) -> dict[str, Any]:
+    """Summary of a drive for ``lidar2xodr inspect`` (JSON-ready, units in the keys).
+
+    Topics (type, count, rate), duration, driven distance, LiDAR points per frame and
+    fields, per-point time, GNSS rate and gaps (intervals longer than ``gap_factor`` times
+    the median), pose source, extrinsic, WGS84 bounding box; with ``osm`` the highway ways
+    within ``osm_radius_m`` of the drive and their tags. Streams every LiDAR frame once.
+    """
+    with DriveReader(
+        paths, lidar_topic=lidar_topic, fix_topic=fix_topic, imu_topic=imu_topic, calib=calib
+    ) as reader:
+        trajectory = reader.read_trajectory()
+        report: dict[str, Any] = {
+            "bags": [str(p) for p in reader.paths],
+            "duration_s": (reader.end_ns - reader.start_ns) / 1e9,
+            "start_ns": reader.start_ns,
+            "end_ns": reader.end_ns,
+            "topics": [
+                {"name": t.name, "type": t.msgtype, "count": t.count, "rate_hz": t.rate_hz}
+                for t in reader.topics
+            ],
+            "selection": {
+                k: getattr(reader.selection, k) for k in TopicSelection.__dataclass_fields__
+            },
+            "pose_source": trajectory.source,
+            "gnss": _gnss_summary(trajectory, gap_factor=gap_factor),
+            "lidar": _lidar_summary(reader),
+            "extrinsic": _extrinsic_summary(reader),
+        }
+    if osm is not None:
+        report["osm"] = _osm_summary(osm, trajectory, radius_m=osm_radius_m)
+    return report
+
+
+def _gnss_summary(trajectory: Trajectory, *, gap_factor: float) -> dict[str, Any]:
+    from lidar2xodr.geo import LocalFrame
+
+    frame = LocalFrame.around(trajectory.lat_deg, trajectory.lon_deg)
+    x_m, y_m = frame.to_xy(trajectory.lat_deg, trajectory.lon_deg)
+    dt_s = np.diff(trajectory.time_ns) / 1e9
+    median_s = float(np.median(dt_s)) if dt_s.size else 0.0
+    gaps = dt_s[dt_s > gap_factor * median_s] if median_s > 0 else dt_s[:0]
+    return {
+        "fixes": len(trajectory),
+        "rate_hz": 1.0 / median_s if median_s > 0 else 0.0,
+        "gaps": int(gaps.size),
+        "max_gap_s": float(dt_s.max()) if dt_s.size else 0.0,
+        "distance_m": float(np.hypot(np.diff(x_m), np.diff(y_m)).sum()),
+        "bbox_deg": {
+            "lat_min": float(trajectory.lat_deg.min()),
+            "lat_max": float(trajectory.lat_deg.max()),
+            "lon_min": float(trajectory.lon_deg.min()),
+            "lon_max": float(trajectory.lon_deg.max()),
+        },
+        "frame_id": trajectory.frame_id,
+    }
+
+
+def _lidar_summary(reader: DriveReader) -> dict[str, Any]:
+    counts: list[int] = []
+    dropped = 0
+    has_time = False
+    frame_id = ""
+    for frame in reader.iter_lidar_frames():
+        counts.append(len(frame))
+        dropped += frame.dropped_nonfinite
+        has_time = has_time or frame.has_point_time
+        frame_id = frame.frame_id
+    arr = np.array(counts or [0])
+    return {
+        "topic": reader.selection.lidar,
+        "frames": len(counts),
+        "points": int(arr.sum()),
+        "points_per_frame": {
+            "min": int(arr.min()),
+            "mean": float(arr.mean()),
+            "max": int(arr.max()),
+        },
+        "fields": list(reader.lidar_fields()),
+        "per_point_time": has_time,
+        "dropped_nonfinite": dropped,
+        "frame_id": frame_id,
+    }
+
+
+def _extrinsic_summary(reader: DriveReader) -> dict[str, Any]:
+    from scipy.spatial.transform import Rotation
+
+    try:
+        tf = reader.extrinsic()
+    except BagError as err:
+        return {"found": False, "problem": str(err)}
+    rpy = Rotation.from_quat(tf.rotation_xyzw).as_euler("xyz", degrees=True)
+    return {
+        "found": True,
+        "source": "calib" if reader.calib is not None else "tf_static",
+        "parent": tf.parent,
+        "child": tf.child,
+        "translation_m": [float(v) for v in tf.translation_m],
+        "rpy_deg": [float(v) for v in rpy],
+    }
+
+
+def _osm_summary(path: Path, trajectory: Trajectory, *, radius_m: float) -> list[dict[str, Any]]:
+    from shapely import LineString, Point, STRtree
+
+    from lidar2xodr.geo import LocalFrame
+    from lidar2xodr.io.osm import read_osm
+
+    network = read_osm(path)
+    frame = LocalFrame.around(trajectory.lat_deg, trajectory.lon_deg)
+    x_m, y_m = frame.to_xy(trajectory.lat_deg, trajectory.lon_deg)
+    drive = LineString(np.column_stack([x_m, y_m])) if x_m.size > 1 else Point(x_m[0], y_m[0])
+    ways = [w for w in network.ways.values() if all(n in network.nodes for n in w.node_ids)]
+    geoms = []
+    for way in ways:
+        lat = np.array([network.nodes[n][0] for n in way.node_ids])
+        lon = np.array([network.nodes[n][1] for n in way.node_ids])
+        wx, wy = frame.to_xy(lat, lon)
+        geoms.append(LineString(np.column_stack([wx, wy])) if wx.size > 1 else Point(wx[0], wy[0]))
+    if not geoms:
+        return []
+    hits = STRtree(geoms).query(drive, predicate="dwithin", distance=radius_m)
+    return [{"id": ways[i].id, "tags": dict(ways[i].tags)} for i in sorted(set(hits.tolist()))]

@@ -1,0 +1,58 @@
+"""Static transforms: the ``/tf_static`` tree and chains through it (base_link <- sensor)."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from typing import Any
+
+import numpy as np
+
+from lidar2xodr.model import Transform
+
+
+def static_edges(messages: Iterable[tuple[str, int, Any]]) -> dict[str, Transform]:
+    """child frame -> Transform(parent <- child) from ``tf2_msgs/TFMessage`` messages."""
+    edges: dict[str, Transform] = {}
+    for _, _, msg in messages:
+        for tf in msg.transforms:
+            tr, rot = tf.transform.translation, tf.transform.rotation
+            edges[str(tf.child_frame_id).lstrip("/")] = Transform(
+                str(tf.header.frame_id).lstrip("/"),
+                str(tf.child_frame_id).lstrip("/"),
+                np.array([tr.x, tr.y, tr.z], dtype=np.float64),
+                np.array([rot.x, rot.y, rot.z, rot.w], dtype=np.float64),
+            )
+    return edges
+
+
+def chain(edges: dict[str, Transform], target: str, source: str) -> Transform | None:
+    """target <- source through the tf tree ``edges`` (child -> parent transform)."""
+
+    def to_root(frame: str) -> list[Transform]:
+        path: list[Transform] = []
+        seen = {frame}
+        while frame in edges:
+            tf = edges[frame]
+            path.append(tf)
+            frame = tf.parent
+            if frame in seen:
+                break
+            seen.add(frame)
+        return path
+
+    def compose(path: list[Transform], start: str) -> dict[str, Transform]:
+        """frame -> Transform(frame <- start) for every ancestor of start."""
+        out = {start: Transform.identity(start, start)}
+        current = out[start]
+        for tf in path:
+            current = tf @ current
+            out[tf.parent] = current
+        return out
+
+    up_source = compose(to_root(source), source)
+    up_target = compose(to_root(target), target)
+    common = next((f for f in up_source if f in up_target), None)
+    if common is None:
+        return None
+    result = up_target[common].inverse() @ up_source[common]
+    return Transform(target, source, result.translation_m, result.rotation_xyzw)

@@ -1,0 +1,60 @@
+"""Message definitions: the rosbags type stores plus the types lidar2xodr ships in ``msg/``.
+
+Also the names of the message types the reader knows and the header stamp conversion
+shared by every message reader.
+"""
+
+from __future__ import annotations
+
+from importlib import resources
+from typing import TYPE_CHECKING, Any
+
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+if TYPE_CHECKING:
+    from rosbags.typesys.store import Typestore
+
+#: Message types bundled in ``io/bag/msg`` (name -> file); both Livox drivers share one layout.
+BUNDLED_MSGS: dict[str, str] = {
+    "livox_ros_driver2/msg/CustomMsg": "CustomMsg.msg",
+    "livox_ros_driver2/msg/CustomPoint": "CustomPoint.msg",
+    "livox_ros_driver/msg/CustomMsg": "CustomMsg.msg",
+    "livox_ros_driver/msg/CustomPoint": "CustomPoint.msg",
+    "vision_msgs/msg/Detection3DArray": "Detection3DArray.msg",
+    "vision_msgs/msg/Detection3D": "Detection3D.msg",
+    "vision_msgs/msg/BoundingBox3D": "BoundingBox3D.msg",
+    "vision_msgs/msg/ObjectHypothesisWithPose": "ObjectHypothesisWithPose.msg",
+    "vision_msgs/msg/ObjectHypothesis": "ObjectHypothesis.msg",
+    "tf2_msgs/msg/TFMessage": "TFMessage.msg",
+}
+
+POINTCLOUD2 = "sensor_msgs/msg/PointCloud2"
+CUSTOM_MSGS = ("livox_ros_driver2/msg/CustomMsg", "livox_ros_driver/msg/CustomMsg")
+NAVSATFIX = "sensor_msgs/msg/NavSatFix"
+IMU = "sensor_msgs/msg/Imu"
+ODOMETRY = "nav_msgs/msg/Odometry"
+DETECTIONS = "vision_msgs/msg/Detection3DArray"
+TFMESSAGE = "tf2_msgs/msg/TFMessage"
+
+
+def bundled_msg_text(msgtype: str) -> str:
+    """The ``.msg`` text lidar2xodr ships for ``msgtype`` (see :data:`BUNDLED_MSGS`)."""
+    name = BUNDLED_MSGS[msgtype]
+    return (resources.files("lidar2xodr.io.bag") / "msg" / name).read_text(encoding="utf-8")
+
+
+def make_typestore(*, ros1: bool) -> Typestore:
+    """ROS 1 Noetic or ROS 2 Humble type store plus the bundled Livox/vision_msgs/tf2 types.
+
+    Types the store already has (tf2_msgs in Humble) are kept as they are.
+    """
+    store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
+    for msgtype in BUNDLED_MSGS:
+        if msgtype not in store.fielddefs:
+            store.register(get_types_from_msg(bundled_msg_text(msgtype), msgtype))
+    return store
+
+
+def stamp_ns(stamp: Any) -> int:
+    """``builtin_interfaces/Time`` (or ROS 1 ``time``) as integer ns since the epoch."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
