@@ -154,6 +154,7 @@ def inspect_cmd(
     calib: Path | None,
 ) -> None:
     """Summarise a drive: topics, LiDAR, GNSS, extrinsic (and OSM ways near it)."""
+    from lidar2xodr.config import SegmentationConfig
     from lidar2xodr.io.bag import inspect_drive
 
     report = inspect_drive(
@@ -163,6 +164,7 @@ def inspect_cmd(
         imu_topic=imu_topic,
         calib=calib,
         osm=osm_path,
+        lidar_noise=SegmentationConfig().livox_noise,
     )
     if as_json:
         echo_json(report)
@@ -196,8 +198,9 @@ def _echo_inspect(report: dict[str, Any]) -> None:
         ("lidar", f"{lidar['topic']}: {lidar['frames']} frames, {lidar['points']} points"),
         ("points/frame", f"min {ppf['min']} mean {ppf['mean']:.1f} max {ppf['max']}"),
         ("fields", ", ".join(lidar["fields"])),
-        ("per-point time", "yes" if lidar["per_point_time"] else "no"),
+        ("per-point time", "yes" if lidar["per_point_time"] else "no (estimated from order)"),
         ("dropped non-finite", lidar["dropped_nonfinite"]),
+        ("dropped Livox noise", f"{lidar['dropped_noise']} ({lidar['noise_level']} or surer)"),
         ("extrinsic", extrinsic),
         ("bbox lat", f"{box['lat_min']:.7f} .. {box['lat_max']:.7f}"),
         ("bbox lon", f"{box['lon_min']:.7f} .. {box['lon_max']:.7f}"),

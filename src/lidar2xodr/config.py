@@ -15,12 +15,15 @@ from __future__ import annotations
 import tomllib
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, ValidationError
 
 from lidar2xodr.errors import ConfigError
 from lidar2xodr.files import toml_text
+
+#: Livox ``tag`` noise confidence from which points are dropped (io/bag/lidar.py)
+LivoxNoise = Literal["off", "high", "moderate", "low"]
 
 
 class _Frozen(BaseModel):
@@ -78,6 +81,7 @@ class SegmentationConfig(_Frozen):
     along_weight: float = 50.0  # III-B: cost of a pose beyond an edge's ends, per share of it
     branch_penalty_m: float = 1000.0  # III-B: cost of an edge not reachable from the last one
     branch_hops: int = 3  # III-B: graph hops that count as reachable
+    livox_noise: LivoxNoise = "moderate"  # III-A: Livox-tagged noise this sure or surer is dropped
 
 
 class ExtractionConfig(_Frozen):

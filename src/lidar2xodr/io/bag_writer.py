@@ -15,8 +15,17 @@ LiDAR layouts (``lidar_format``):
   intensity f32 (0), x, y, z f32 (4, 8, 12), ring u16 (16), t u32 (20, ns after the header
   stamp), ``point_step`` 32; ``big_endian=True`` writes the data big-endian
   (``is_bigendian`` true) to prove the reader handles any layout.
-- ``"custom_msg"``: ``livox_ros_driver2/msg/CustomMsg`` with ``timebase`` = header stamp and
-  ``offset_time`` (u32 ns after ``timebase``); its definition is stored in the bag.
+- ``"livox_v1_pointcloud2"``: livox_ros_driver (v1)'s PointCloud2 (xfer_format 0): x, y, z,
+  intensity float32 at 0, 4, 8, 12, tag uint8 at 16, line uint8 at 17, ``point_step`` 18,
+  no per-point time.
+- ``"custom_msg"``: Livox ``CustomMsg`` of ``custom_package`` (``livox_ros_driver2``,
+  ``livox_ros_driver`` for ROS 1, ``livox_interfaces`` of livox_ros2_driver) with
+  ``timebase`` = header stamp and ``offset_time`` (u32 ns after ``timebase``); its
+  definition is stored in the bag.
+
+``write_lidar`` takes optional per-point Livox ``tags``; ``write_imu`` an optional other
+``topic`` (a second IMU, e.g. the Livox built-in one) and ``orientation_xyzw=None`` for an
+IMU without orientation (zero quaternion, ``orientation_covariance[0] = -1``).
 
 Objects are written as ``vision_msgs/msg/Detection3DArray`` (vision_msgs 4.x, the ROS 2
 standard for 3D detections): box centre pose, size = (length, width, height), the track id
@@ -56,7 +65,10 @@ from lidar2xodr.model import DetectedObject, FloatArray, LidarFrame, Transform
 log = logging.getLogger(__name__)
 
 Storage = Literal["sqlite3", "mcap", "ros1"]
-LidarFormat = Literal["livox_pointcloud2", "generic_pointcloud2", "custom_msg"]
+LidarFormat = Literal[
+    "livox_pointcloud2", "generic_pointcloud2", "livox_v1_pointcloud2", "custom_msg"
+]
+CustomPackage = Literal["livox_ros_driver2", "livox_ros_driver", "livox_interfaces"]
 
 _TRANSIENT_LOCAL = Qos(
     QosHistory.KEEP_LAST,
@@ -96,6 +108,17 @@ GENERIC_FIELDS: tuple[tuple[str, int, int], ...] = (
 )
 GENERIC_POINT_STEP = 32
 
+#: name, offset, datatype of livox_ros_driver (v1)'s PointCloud2 (point_step 18, no time)
+LIVOX_V1_FIELDS: tuple[tuple[str, int, int], ...] = (
+    ("x", 0, _F32),
+    ("y", 4, _F32),
+    ("z", 8, _F32),
+    ("intensity", 12, _F32),
+    ("tag", 16, _U8),
+    ("line", 17, _U8),
+)
+LIVOX_V1_POINT_STEP = 18
+
 _MSGTYPES = {
     "tf": "tf2_msgs/msg/TFMessage",
     "pc2": "sensor_msgs/msg/PointCloud2",
@@ -126,11 +149,17 @@ class BagWriter:
         odom_topic: str = "/odom",
         lidar_format: LidarFormat = "livox_pointcloud2",
         big_endian: bool = False,
+        custom_package: CustomPackage = "livox_ros_driver2",
     ) -> None:
         if storage not in ("sqlite3", "mcap", "ros1"):
             msg = f"{path}: unknown bag storage {storage!r} (sqlite3, mcap or ros1)"
             raise BagError(msg)
-        if lidar_format not in ("livox_pointcloud2", "generic_pointcloud2", "custom_msg"):
+        if lidar_format not in (
+            "livox_pointcloud2",
+            "generic_pointcloud2",
+            "livox_v1_pointcloud2",
+            "custom_msg",
+        ):
             msg = f"{path}: unknown LiDAR format {lidar_format!r}"
             raise BagError(msg)
         if big_endian and lidar_format != "generic_pointcloud2":
@@ -140,6 +169,11 @@ class BagWriter:
         self.storage = storage
         self.lidar_format = lidar_format
         self.big_endian = big_endian
+        if custom_package not in ("livox_ros_driver2", "livox_ros_driver", "livox_interfaces"):
+            msg = f"{path}: unknown Livox package {custom_package!r}"
+            raise BagError(msg)
+        self._custom = f"{custom_package}/msg/CustomMsg"
+        self._custom_point = f"{custom_package}/msg/CustomPoint"
         self._ros1 = storage == "ros1"
         self._store = make_typestore(ros1=self._ros1)
         self._topics = {
@@ -178,14 +212,15 @@ class BagWriter:
             writer.close()
 
     # ------------------------------------------------------------------ plumbing
-    def _connection(self, key: str, msgtype: str) -> Connection:
+    def _connection(self, key: str, msgtype: str, topic: str | None = None) -> Connection:
         conn = self._connections.get(key)
         if conn is not None:
             return conn
         if self._writer is None:
             msg = f"{self.path}: BagWriter used outside its 'with' block"
             raise BagError(msg)
-        topic = self._topics["lidar" if key in ("pc2", "custom") else key]
+        if topic is None:
+            topic = self._topics["lidar" if key in ("pc2", "custom") else key]
         if isinstance(self._writer, Writer1):
             conn = self._writer.add_connection(
                 topic, msgtype, typestore=self._store, latching=1 if key == "tf" else None
@@ -198,9 +233,9 @@ class BagWriter:
         self._connections[key] = conn
         return conn
 
-    def _write(self, key: str, time_ns: int, message: object) -> None:
-        msgtype = _MSGTYPES[key]
-        conn = self._connection(key, msgtype)
+    def _write(self, key: str, time_ns: int, message: object, topic: str | None = None) -> None:
+        msgtype = self._custom if key == "custom" else _MSGTYPES[key]
+        conn = self._connection(key if topic is None else f"{key}:{topic}", msgtype, topic)
         if self._ros1:
             data = self._store.serialize_ros1(message, msgtype)
         else:
@@ -253,22 +288,29 @@ class BagWriter:
         ]
         self._write("tf", time_ns, self._t("tf2_msgs/msg/TFMessage")(transforms=stamped))
 
-    def write_lidar(self, frame: LidarFrame) -> None:
-        """One LiDAR message in ``lidar_format``; ``frame.frame_id`` is the header frame."""
-        if self.lidar_format == "custom_msg":
-            self._write("custom", frame.stamp_ns, self._custom_msg(frame))
-        else:
-            self._write("pc2", frame.stamp_ns, self._pointcloud2(frame))
+    def write_lidar(self, frame: LidarFrame, tags: NDArray[np.uint8] | None = None) -> None:
+        """One LiDAR message in ``lidar_format``; ``frame.frame_id`` is the header frame.
 
-    def _pointcloud2(self, frame: LidarFrame) -> Any:
+        ``tags``: (N,) Livox point tags (zero when not given; ignored by the generic layout).
+        """
+        tag = np.zeros(len(frame), np.uint8) if tags is None else np.asarray(tags, np.uint8)
+        if self.lidar_format == "custom_msg":
+            self._write("custom", frame.stamp_ns, self._custom_msg(frame, tag))
+        else:
+            self._write("pc2", frame.stamp_ns, self._pointcloud2(frame, tag))
+
+    def _pointcloud2(self, frame: LidarFrame, tag: NDArray[np.uint8]) -> Any:
         n = len(frame)
         if self.lidar_format == "livox_pointcloud2":
             fields, step = LIVOX_FIELDS, LIVOX_POINT_STEP
             values: dict[str, NDArray[Any]] = {
                 "timestamp": frame.time_ns.astype(np.float64),
-                "tag": np.zeros(n, np.uint8),
+                "tag": tag,
                 "line": np.zeros(n, np.uint8),
             }
+        elif self.lidar_format == "livox_v1_pointcloud2":
+            fields, step = LIVOX_V1_FIELDS, LIVOX_V1_POINT_STEP
+            values = {"tag": tag, "line": np.zeros(n, np.uint8)}
         else:
             fields, step = GENERIC_FIELDS, GENERIC_POINT_STEP
             rel_ns = frame.time_ns - frame.stamp_ns
@@ -304,12 +346,12 @@ class BagWriter:
             is_dense=True,
         )
 
-    def _custom_msg(self, frame: LidarFrame) -> Any:
+    def _custom_msg(self, frame: LidarFrame, tag: NDArray[np.uint8]) -> Any:
         rel_ns = frame.time_ns - frame.stamp_ns
         if len(frame) and (rel_ns.min() < 0 or rel_ns.max() > np.iinfo(np.uint32).max):
             msg = f"{self.path}: point times do not fit u32 ns after stamp {frame.stamp_ns}"
             raise BagError(msg)
-        point = self._t("livox_ros_driver2/msg/CustomPoint")
+        point = self._t(self._custom_point)
         refl = np.clip(np.rint(frame.intensity), 0, 255).astype(np.uint8)
         xyz = np.asarray(frame.xyz_sensor_m, dtype=np.float32)
         points = [
@@ -319,12 +361,12 @@ class BagWriter:
                 y=float(p[1]),
                 z=float(p[2]),
                 reflectivity=int(r),
-                tag=0,
+                tag=int(g),
                 line=0,
             )
-            for t, p, r in zip(rel_ns.tolist(), xyz, refl.tolist(), strict=True)
+            for t, p, r, g in zip(rel_ns.tolist(), xyz, refl.tolist(), tag.tolist(), strict=True)
         ]
-        return self._t("livox_ros_driver2/msg/CustomMsg")(
+        return self._t(self._custom)(
             header=self._header(frame.stamp_ns, frame.frame_id),
             timebase=int(frame.stamp_ns),
             point_num=len(points),
@@ -360,17 +402,28 @@ class BagWriter:
     def write_imu(
         self,
         time_ns: int,
-        orientation_xyzw: FloatArray,
+        orientation_xyzw: FloatArray | None,
         angular_velocity_rps: FloatArray | None = None,
         linear_acceleration_mps2: FloatArray | None = None,
         frame_id: str = "base_link",
+        *,
+        topic: str | None = None,
     ) -> None:
-        """``sensor_msgs/Imu``; orientation of ``frame_id`` in ENU (REP-103)."""
+        """``sensor_msgs/Imu``; orientation of ``frame_id`` in ENU (REP-103).
+
+        ``orientation_xyzw=None``: an IMU without orientation, as the Livox built-in IMU
+        publishes it (zero quaternion, ``orientation_covariance[0] = -1``, REP-145).
+        ``topic``: another topic than the writer's ``imu_topic``.
+        """
         zero = np.zeros(3)
+        orientation_cov = np.zeros(9)
+        if orientation_xyzw is None:
+            orientation_xyzw = np.zeros(4)
+            orientation_cov[0] = -1.0
         msg = self._t("sensor_msgs/msg/Imu")(
             header=self._header(time_ns, frame_id),
             orientation=self._quaternion(orientation_xyzw),
-            orientation_covariance=np.zeros(9),
+            orientation_covariance=orientation_cov,
             angular_velocity=self._vector3(
                 zero if angular_velocity_rps is None else angular_velocity_rps
             ),
@@ -380,7 +433,7 @@ class BagWriter:
             ),
             linear_acceleration_covariance=np.zeros(9),
         )
-        self._write("imu", time_ns, msg)
+        self._write("imu", time_ns, msg, topic)
 
     def write_odometry(
         self,

@@ -143,8 +143,9 @@ class LidarFrame:
     ``stamp_ns``: header stamp (frame start). ``xyz_sensor_m``: (N, 3) float32, sensor frame.
     ``intensity``: (N,) float32 reflectivity in the Livox 0-255 convention (0-150 diffuse
     0-100 %, 151-255 retro-reflective). ``time_ns``: (N,) int64 absolute time of each point
-    (equal to ``stamp_ns`` when the message carries no per-point time; see
-    ``has_point_time``). ``dropped_nonfinite``: NaN/inf points removed while decoding.
+    (estimated from the point order when the message carries no per-point time; see
+    ``has_point_time``). ``dropped_nonfinite``: NaN/inf points removed while decoding;
+    ``dropped_noise``: points the Livox ``tag`` marked as noise, removed while decoding.
     """
 
     stamp_ns: int
@@ -154,6 +155,7 @@ class LidarFrame:
     frame_id: str
     has_point_time: bool
     dropped_nonfinite: int = 0
+    dropped_noise: int = 0
 
     def __len__(self) -> int:
         return int(self.xyz_sensor_m.shape[0])

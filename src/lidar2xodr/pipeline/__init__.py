@@ -109,7 +109,9 @@ def segment_drive(
     )
     for bag in read:
         if router.needs(bag.name):
-            frames = inputs.lidar_frames(bag.path, topics, calib)
+            frames = inputs.lidar_frames(
+                bag.path, topics, calib, noise=config.segmentation.livox_noise
+            )
             router.stream(bag.name, frames, bag.extrinsic, _bag_progress(bag.name, progress))
     router.finish()
     store.mark_segmented()

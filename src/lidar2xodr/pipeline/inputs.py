@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from lidar2xodr.config import Config, dump_config
+from lidar2xodr.config import Config, LivoxNoise, dump_config
 from lidar2xodr.errors import InputError, WorkspaceError
 from lidar2xodr.geo import LocalFrame
 from lidar2xodr.model import LidarFrame, Trajectory, Transform
@@ -45,13 +45,18 @@ def read_poses(bag: Path, topics: Topics, calib: Path | None) -> BagPoses:
     return BagPoses(Path(bag), str(bag), trajectory, extrinsic)
 
 
-def lidar_frames(bag: Path, topics: Topics, calib: Path | None) -> Iterator[LidarFrame]:
-    """The bag's LiDAR frames in time order, read once."""
-    with _reader(bag, topics, calib) as reader:
+def lidar_frames(
+    bag: Path, topics: Topics, calib: Path | None, *, noise: LivoxNoise = "off"
+) -> Iterator[LidarFrame]:
+    """The bag's LiDAR frames in time order, read once; Livox tag noise of confidence
+    ``noise`` or more dropped."""
+    with _reader(bag, topics, calib, noise=noise) as reader:
         yield from reader.iter_lidar_frames()
 
 
-def _reader(bag: Path, topics: Topics, calib: Path | None) -> DriveReader:
+def _reader(
+    bag: Path, topics: Topics, calib: Path | None, *, noise: LivoxNoise = "off"
+) -> DriveReader:
     from lidar2xodr.io.bag import DriveReader
 
     return DriveReader(
@@ -61,6 +66,7 @@ def _reader(bag: Path, topics: Topics, calib: Path | None) -> DriveReader:
         imu_topic=topics["imu"],
         odom_topic=topics["odom"],
         calib=calib,
+        lidar_noise=noise,
     )
 
 

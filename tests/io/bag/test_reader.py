@@ -313,7 +313,7 @@ def test_decode_relative_t_and_velodyne_ring() -> None:
         4,
         pts.tobytes(),
     )
-    xyz, intensity, time_ns, has_time, dropped = decode_pointcloud2(msg, where="b /c")
+    xyz, intensity, time_ns, has_time, dropped, _ = decode_pointcloud2(msg, where="b /c")
     np.testing.assert_array_equal(xyz[:, 0], [1, 2, 3])
     np.testing.assert_array_equal(intensity, [5, 6, 7])
     np.testing.assert_array_equal(time_ns, 10**9 + np.array([0, 10, 20]))
@@ -322,7 +322,7 @@ def test_decode_relative_t_and_velodyne_ring() -> None:
 
 def test_decode_without_time_uses_stamp() -> None:
     msg = _cloud([("x", 0, F32), ("y", 4, F32), ("z", 8, F32), ("intensity", 12, F32)], 16, 3)
-    _, _, time_ns, has_time, dropped = decode_pointcloud2(msg, where="b /c")
+    _, _, time_ns, has_time, dropped, _ = decode_pointcloud2(msg, where="b /c")
     np.testing.assert_array_equal(time_ns, [10**9] * 3)
     assert not has_time and dropped == 0
 

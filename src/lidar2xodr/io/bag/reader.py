@@ -31,7 +31,14 @@ from lidar2xodr.io.bag.ins import (
     read_fixes,
     track_orientation,
 )
-from lidar2xodr.io.bag.lidar import decode_custom_msg, decode_pointcloud2
+from lidar2xodr.io.bag.lidar import (
+    CUSTOM_POINT_NAMES,
+    NoiseLevel,
+    Points,
+    decode_custom_msg,
+    decode_pointcloud2,
+    is_custom_msg,
+)
 from lidar2xodr.io.bag.objects import detected_object
 from lidar2xodr.io.bag.topics import (
     ROLE_TYPES,
@@ -42,7 +49,13 @@ from lidar2xodr.io.bag.topics import (
     rate_hz,
 )
 from lidar2xodr.io.bag.transforms import chain, static_edges
-from lidar2xodr.io.bag.typestore import POINTCLOUD2, TFMESSAGE, make_typestore, stamp_ns
+from lidar2xodr.io.bag.typestore import (
+    CUSTOM_MSGS,
+    POINTCLOUD2,
+    TFMESSAGE,
+    make_typestore,
+    stamp_ns,
+)
 from lidar2xodr.io.calib import read_calib
 from lidar2xodr.model import DetectedObject, FloatArray, IntArray, LidarFrame, Trajectory, Transform
 
@@ -75,7 +88,12 @@ class DriveReader:
     ``odom_origin``: (lat_deg, lon_deg, alt_m) of the odometry frame origin; only then is
     ``nav_msgs/Odometry`` accepted as pose source (without NavSatFix): its frame is taken
     as the local transverse Mercator (scale 1) at that origin, x east, y north, z up —
-    the ENU tangent plane to millimetres over a few km.
+    the ENU tangent plane to millimetres over a few km. ``lidar_noise``: Livox ``tag``
+    noise of this confidence or more is dropped (see :mod:`lidar2xodr.io.bag.lidar`).
+
+    LiDAR messages: ``sensor_msgs/PointCloud2`` and every type whose definition has the Livox
+    CustomMsg fields (livox_ros_driver, livox_ros_driver2, livox_interfaces or another
+    package name), the latter decoded straight from the message bytes.
 
     The bags are opened in ``__init__`` (so ``topics``, ``selection``, ``start_ns``,
     ``end_ns`` are available) and closed by ``close()`` / the ``with`` block.
@@ -94,11 +112,14 @@ class DriveReader:
         require_lidar: bool = True,
         require_pose: bool = True,
         odom_origin: tuple[float, float, float] | None = None,
+        lidar_noise: NoiseLevel = "off",
     ) -> None:
         self.paths = tuple(Path(p) for p in paths)
         self.name = ", ".join(str(p) for p in self.paths) or "<no bag>"
         self.calib = calib
         self.odom_origin = odom_origin
+        self.lidar_noise: NoiseLevel = lidar_noise
+        self._warned_time = False
         self._reader: AnyReader | None = open_any_reader(self.paths, self.name)
         try:
             self._setup(
@@ -130,6 +151,13 @@ class DriveReader:
             )
             for name, info in sorted(reader.topics.items())
         )
+        fielddefs = reader.typestore.fielddefs
+        #: message types read as Livox CustomMsg: by name, or by their definition's fields
+        self.custom_types = frozenset(
+            t.msgtype
+            for t in self.topics
+            if t.msgtype in CUSTOM_MSGS or is_custom_msg(fielddefs, t.msgtype)
+        )
         chosen = {role: self._pick(role, overrides[role]) for role in ROLE_TYPES}
         self.selection = TopicSelection(**chosen)
         if require_lidar and self.selection.lidar is None:
@@ -143,7 +171,10 @@ class DriveReader:
         return listing(self.topics)
 
     def _pick(self, role: str, override: str | None) -> str | None:
-        return pick_topic(self.topics, role, override, where=self.name)
+        types = ROLE_TYPES[role]
+        if role == "lidar":
+            types = (POINTCLOUD2, *sorted(self.custom_types))
+        return pick_topic(self.topics, role, override, types=types, where=self.name)
 
     def pose_source(self) -> str:
         """``"navsatfix+imu"``, ``"navsatfix"`` (heading from the track) or ``"odometry"``."""
@@ -204,30 +235,95 @@ class DriveReader:
             msg = f"{self.name}: cannot read {topic}: {err}"
             raise BagError(msg) from err
 
-    def iter_lidar_frames(
+    def _raw_messages(
+        self, topic: str, start_ns: int | None = None, end_ns: int | None = None
+    ) -> Iterator[tuple[str, int, bytes]]:
+        """(msgtype, bag time ns, serialised bytes) of ``topic`` in time order."""
+        if self._reader is None:
+            msg = f"{self.name}: reader is closed"
+            raise BagError(msg)
+        reader = self._reader
+        conns = [c for c in reader.connections if c.topic == topic]
+        try:
+            for conn, time_ns, raw in reader.messages(
+                connections=conns, start=start_ns, stop=end_ns
+            ):
+                yield conn.msgtype, int(time_ns), raw
+        except ROSBAGS_ERRORS as err:
+            msg = f"{self.name}: cannot read {topic}: {err}"
+            raise BagError(msg) from err
+
+    def _lidar_messages(
         self, start_ns: int | None = None, end_ns: int | None = None
-    ) -> Iterator[LidarFrame]:
-        """LiDAR frames in time order (bag time in [start_ns, end_ns)), one message at a time."""
+    ) -> Iterator[tuple[int, str, Points]]:
+        """(header stamp ns, frame_id, points) of the LiDAR topic in time order."""
         topic = self.selection.lidar
         if topic is None:
             msg = f"{self.name}: no LiDAR topic; {self._listing()}"
             raise BagError(msg)
         where = f"{self.name} {topic}"
-        for msgtype, _, msg in self._messages(topic, start_ns, end_ns):
-            if msgtype == POINTCLOUD2:
-                xyz, intensity, time_ns, has_time, dropped = decode_pointcloud2(msg, where=where)
-            else:
-                xyz, intensity, time_ns, has_time, dropped = decode_custom_msg(msg)
-            if dropped:
-                log.debug("%s: dropped %d non-finite points", where, dropped)
+        ros1 = self._reader is not None and not self._reader.is2
+        info = next(t for t in self.topics if t.name == topic)
+        nominal_ns = round(1e9 / info.rate_hz) if info.rate_hz > 0 else 0
+        period_ns = nominal_ns
+        pending: Any = None  # a PointCloud2 waits for the next stamp: its frame period
+        for msgtype, _, raw in self._raw_messages(topic, start_ns, end_ns):
+            if msgtype in self.custom_types:
+                frame = decode_custom_msg(raw, ros1=ros1, where=where, noise=self.lidar_noise)
+                yield frame.stamp_ns, frame.frame_id, frame.points
+                continue
+            msg = self._deserialize(raw, msgtype, topic)
+            if pending is not None:
+                step_ns = stamp_ns(msg.header.stamp) - stamp_ns(pending.header.stamp)
+                if 0 < step_ns <= 2 * nominal_ns or (step_ns > 0 and not nominal_ns):
+                    period_ns = step_ns  # else a gap in the recording: the last period holds
+                yield self._pointcloud2(pending, period_ns, where=where)
+            pending = msg
+        if pending is not None:
+            yield self._pointcloud2(pending, period_ns, where=where)
+
+    def _pointcloud2(self, msg: Any, period_ns: int, *, where: str) -> tuple[int, str, Points]:
+        points = decode_pointcloud2(msg, where=where, noise=self.lidar_noise, period_ns=period_ns)
+        if not points.has_point_time and not self._warned_time:
+            self._warned_time = True
+            log.warning(
+                "%s: PointCloud2 without per-point time; point times estimated from the "
+                "point order over the frame period (%.1f ms)",
+                where,
+                period_ns / 1e6,
+            )
+        return stamp_ns(msg.header.stamp), str(msg.header.frame_id), points
+
+    def _deserialize(self, raw: bytes, msgtype: str, topic: str) -> Any:
+        assert self._reader is not None
+        try:
+            return self._reader.deserialize(raw, msgtype)
+        except ROSBAGS_ERRORS as err:
+            msg = f"{self.name}: cannot read {topic}: {err}"
+            raise BagError(msg) from err
+
+    def iter_lidar_frames(
+        self, start_ns: int | None = None, end_ns: int | None = None
+    ) -> Iterator[LidarFrame]:
+        """LiDAR frames in time order (bag time in [start_ns, end_ns)), one message at a time."""
+        where = f"{self.name} {self.selection.lidar}"
+        for stamp, frame_id, points in self._lidar_messages(start_ns, end_ns):
+            if points.dropped_nonfinite or points.dropped_noise:
+                log.debug(
+                    "%s: dropped %d non-finite and %d Livox noise points",
+                    where,
+                    points.dropped_nonfinite,
+                    points.dropped_noise,
+                )
             yield LidarFrame(
-                stamp_ns(msg.header.stamp),
-                xyz,
-                intensity,
-                time_ns,
-                str(msg.header.frame_id),
-                has_time,
-                dropped,
+                stamp,
+                points.xyz,
+                points.intensity,
+                points.time_ns,
+                frame_id,
+                points.has_point_time,
+                points.dropped_nonfinite,
+                points.dropped_noise,
             )
 
     def lidar_frame_id(self) -> str:
@@ -236,8 +332,8 @@ class DriveReader:
         if topic is None:
             msg = f"{self.name}: no LiDAR topic; {self._listing()}"
             raise BagError(msg)
-        for _, _, msg in self._messages(topic):
-            return str(msg.header.frame_id)
+        for _, frame_id, _ in self._lidar_messages():
+            return frame_id
         msg = f"{self.name}: LiDAR topic {topic} has no messages"
         raise BagError(msg)
 
@@ -246,10 +342,10 @@ class DriveReader:
         topic = self.selection.lidar
         if topic is None:
             return ()
-        for msgtype, _, msg in self._messages(topic):
-            if msgtype == POINTCLOUD2:
-                return tuple(str(f.name) for f in msg.fields)
-            return ("offset_time", "x", "y", "z", "reflectivity", "tag", "line")
+        for msgtype, _, raw in self._raw_messages(topic):
+            if msgtype in self.custom_types:
+                return CUSTOM_POINT_NAMES
+            return tuple(str(f.name) for f in self._deserialize(raw, msgtype, topic).fields)
         return ()
 
     # ------------------------------------------------------------------ poses

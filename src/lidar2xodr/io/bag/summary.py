@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from lidar2xodr.errors import BagError
+from lidar2xodr.io.bag.lidar import NoiseLevel
 from lidar2xodr.io.bag.reader import DriveReader
 from lidar2xodr.io.bag.topics import TopicSelection
 from lidar2xodr.model import Trajectory
@@ -24,16 +25,23 @@ def inspect_drive(
     osm: Path | None = None,
     osm_radius_m: float = 50.0,
     gap_factor: float = 2.0,
+    lidar_noise: NoiseLevel = "off",
 ) -> dict[str, Any]:
     """Summary of a drive for ``lidar2xodr inspect`` (JSON-ready, units in the keys).
 
     Topics (type, count, rate), duration, driven distance, LiDAR points per frame and
     fields, per-point time, GNSS rate and gaps (intervals longer than ``gap_factor`` times
     the median), pose source, extrinsic, WGS84 bounding box; with ``osm`` the highway ways
-    within ``osm_radius_m`` of the drive and their tags. Streams every LiDAR frame once.
+    within ``osm_radius_m`` of the drive and their tags. Streams every LiDAR frame once,
+    dropping the Livox tag noise of ``lidar_noise`` confidence or more (counted).
     """
     with DriveReader(
-        paths, lidar_topic=lidar_topic, fix_topic=fix_topic, imu_topic=imu_topic, calib=calib
+        paths,
+        lidar_topic=lidar_topic,
+        fix_topic=fix_topic,
+        imu_topic=imu_topic,
+        calib=calib,
+        lidar_noise=lidar_noise,
     ) as reader:
         trajectory = reader.read_trajectory()
         report: dict[str, Any] = {
@@ -85,11 +93,13 @@ def _gnss_summary(trajectory: Trajectory, *, gap_factor: float) -> dict[str, Any
 def _lidar_summary(reader: DriveReader) -> dict[str, Any]:
     counts: list[int] = []
     dropped = 0
+    noise = 0
     has_time = False
     frame_id = ""
     for frame in reader.iter_lidar_frames():
         counts.append(len(frame))
         dropped += frame.dropped_nonfinite
+        noise += frame.dropped_noise
         has_time = has_time or frame.has_point_time
         frame_id = frame.frame_id
     arr = np.array(counts or [0])
@@ -105,6 +115,8 @@ def _lidar_summary(reader: DriveReader) -> dict[str, Any]:
         "fields": list(reader.lidar_fields()),
         "per_point_time": has_time,
         "dropped_nonfinite": dropped,
+        "dropped_noise": noise,
+        "noise_level": reader.lidar_noise,
         "frame_id": frame_id,
     }
 

@@ -59,11 +59,15 @@ def listing(topics: Sequence[TopicInfo]) -> str:
 
 
 def pick_topic(
-    topics: Sequence[TopicInfo], role: str, override: str | None, *, where: str
+    topics: Sequence[TopicInfo],
+    role: str,
+    override: str | None,
+    *,
+    types: tuple[str, ...],
+    where: str,
 ) -> str | None:
-    """The topic of ``role``: ``override`` (must exist, with a type of the role), else the
-    topic of the role's types with most messages; None when there is none."""
-    types = ROLE_TYPES[role]
+    """The topic of ``role``: ``override`` (must exist, with one of ``types``), else the
+    topic of ``types`` with most messages; None when there is none."""
     if override is not None:
         info = next((t for t in topics if t.name == override), None)
         if info is None:

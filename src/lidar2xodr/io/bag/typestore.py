@@ -14,12 +14,14 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 if TYPE_CHECKING:
     from rosbags.typesys.store import Typestore
 
-#: Message types bundled in ``io/bag/msg`` (name -> file); both Livox drivers share one layout.
+#: Message types bundled in ``io/bag/msg`` (name -> file); the Livox drivers share one layout.
 BUNDLED_MSGS: dict[str, str] = {
     "livox_ros_driver2/msg/CustomMsg": "CustomMsg.msg",
     "livox_ros_driver2/msg/CustomPoint": "CustomPoint.msg",
     "livox_ros_driver/msg/CustomMsg": "CustomMsg.msg",
     "livox_ros_driver/msg/CustomPoint": "CustomPoint.msg",
+    "livox_interfaces/msg/CustomMsg": "CustomMsg.msg",
+    "livox_interfaces/msg/CustomPoint": "CustomPoint.msg",
     "vision_msgs/msg/Detection3DArray": "Detection3DArray.msg",
     "vision_msgs/msg/Detection3D": "Detection3D.msg",
     "vision_msgs/msg/BoundingBox3D": "BoundingBox3D.msg",
@@ -29,7 +31,12 @@ BUNDLED_MSGS: dict[str, str] = {
 }
 
 POINTCLOUD2 = "sensor_msgs/msg/PointCloud2"
-CUSTOM_MSGS = ("livox_ros_driver2/msg/CustomMsg", "livox_ros_driver/msg/CustomMsg")
+#: Livox CustomMsg of livox_ros_driver2, livox_ros_driver (ROS 1) and livox_ros2_driver
+CUSTOM_MSGS = (
+    "livox_ros_driver2/msg/CustomMsg",
+    "livox_ros_driver/msg/CustomMsg",
+    "livox_interfaces/msg/CustomMsg",
+)
 NAVSATFIX = "sensor_msgs/msg/NavSatFix"
 IMU = "sensor_msgs/msg/Imu"
 ODOMETRY = "nav_msgs/msg/Odometry"

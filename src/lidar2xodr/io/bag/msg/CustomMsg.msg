@@ -1,4 +1,4 @@
-# Livox point cloud message (livox_ros_driver2/msg/CustomMsg and livox_ros_driver/msg/CustomMsg).
+# Livox point cloud message (CustomMsg of livox_ros_driver2, livox_ros_driver, livox_interfaces).
 # Bundled by lidar2xodr so bags without embedded definitions can still be decoded.
 std_msgs/Header header
 # time of the first point, ns since the Unix epoch

@@ -1,4 +1,4 @@
-# One Livox point (livox_ros_driver2/msg/CustomPoint and livox_ros_driver/msg/CustomPoint).
+# One Livox point (CustomPoint of livox_ros_driver2, livox_ros_driver, livox_interfaces).
 # time of this point relative to CustomMsg.timebase, ns
 uint32 offset_time
 # position in the LiDAR frame, m
@@ -7,7 +7,7 @@ float32 y
 float32 z
 # reflectivity 0-255 (0-150 diffuse, 151-255 retro-reflective)
 uint8 reflectivity
-# Livox tag bits
+# Livox tag: bits 0-1 spatial noise, 2-3 intensity noise confidence, 4-5 return number
 uint8 tag
 # laser line number
 uint8 line
