@@ -172,6 +172,15 @@ def inspect_cmd(
     _echo_inspect(report)
 
 
+def _choice_row(role: str, choice: dict[str, Any]) -> tuple[str, str]:
+    text = f"{choice['topic'] or '-'} ({choice['reason']})"
+    if choice["rejected"]:
+        text += "; rejected " + ", ".join(
+            f"{r['topic']} ({r['reason']})" for r in choice["rejected"]
+        )
+    return f"{role} topic", text
+
+
 def _echo_inspect(report: dict[str, Any]) -> None:
     gnss, lidar, ext = report["gnss"], report["lidar"], report["extrinsic"]
     echo_table(
@@ -189,6 +198,7 @@ def _echo_inspect(report: dict[str, Any]) -> None:
         ("bags", ", ".join(report["bags"])),
         ("duration_s", report["duration_s"]),
         ("distance_m", gnss["distance_m"]),
+        *(_choice_row(role, choice) for role, choice in report["choices"].items()),
         ("pose source", report["pose_source"]),
         (
             "gnss",

@@ -53,16 +53,44 @@ def read_fixes(
     return time_ns, lat, lon, alt, sigma_m, frame_id
 
 
+def _orientation(msg: Any) -> tuple[float, float, float, float] | None:
+    """The Imu message's quaternion if it carries one: ``orientation_covariance[0]`` is not
+    -1 (REP-145: no orientation estimate) and the quaternion is finite and non-zero."""
+    if float(msg.orientation_covariance[0]) == -1.0:
+        return None
+    q = msg.orientation
+    quat = (float(q.x), float(q.y), float(q.z), float(q.w))
+    return quat if all(math.isfinite(v) for v in quat) and any(quat) else None
+
+
+def orientation_problem(messages: Messages, *, sample: int = 20) -> str | None:
+    """Why an Imu topic gives no orientation (None: it does), judged on its first
+    ``sample`` messages: the Livox built-in IMU sets ``orientation_covariance[0] = -1``."""
+    flagged = zero = 0
+    for k, (_, _, msg) in enumerate(messages):
+        if _orientation(msg) is not None:
+            return None
+        if float(msg.orientation_covariance[0]) == -1.0:
+            flagged += 1
+        else:
+            zero += 1
+        if k + 1 >= sample:
+            break
+    if flagged >= zero:
+        return "no orientation (orientation_covariance[0] = -1)"
+    return "no orientation (zero or non-finite quaternion)"
+
+
 def imu_orientation(messages: Messages, at_ns: IntArray, *, where: str) -> FloatArray:
-    """IMU orientation slerped to ``at_ns`` (held at the ends), (N, 4) xyzw."""
+    """IMU orientation slerped to ``at_ns`` (held at the ends), (N, 4) xyzw; messages
+    without orientation (see :func:`orientation_problem`) are skipped."""
     from scipy.spatial.transform import Rotation, Slerp
 
     times: list[int] = []
     quats: list[tuple[float, float, float, float]] = []
     for _, bag_ns, msg in messages:
-        q = msg.orientation
-        quat = (float(q.x), float(q.y), float(q.z), float(q.w))
-        if all(math.isfinite(v) for v in quat) and any(quat):
+        quat = _orientation(msg)
+        if quat is not None:
             times.append(_stamp_ns(msg.header.stamp) or bag_ns)
             quats.append(quat)
     if not times:

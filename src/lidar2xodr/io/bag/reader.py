@@ -28,6 +28,7 @@ from lidar2xodr.io.bag.ins import (
     BASE_FRAME,
     imu_orientation,
     odometry_trajectory,
+    orientation_problem,
     read_fixes,
     track_orientation,
 )
@@ -42,6 +43,7 @@ from lidar2xodr.io.bag.lidar import (
 from lidar2xodr.io.bag.objects import detected_object
 from lidar2xodr.io.bag.topics import (
     ROLE_TYPES,
+    RoleChoice,
     TopicInfo,
     TopicSelection,
     listing,
@@ -158,8 +160,9 @@ class DriveReader:
             for t in self.topics
             if t.msgtype in CUSTOM_MSGS or is_custom_msg(fielddefs, t.msgtype)
         )
-        chosen = {role: self._pick(role, overrides[role]) for role in ROLE_TYPES}
-        self.selection = TopicSelection(**chosen)
+        #: role -> the topic chosen for it, why, and why the others were not
+        self.choices = {role: self._pick(role, overrides[role]) for role in ROLE_TYPES}
+        self.selection = TopicSelection(**{r: c.topic for r, c in self.choices.items()})
         if require_lidar and self.selection.lidar is None:
             kinds = "sensor_msgs/PointCloud2 or Livox CustomMsg"
             msg = f"{self.name}: no LiDAR topic ({kinds}); {self._listing()}"
@@ -170,11 +173,33 @@ class DriveReader:
     def _listing(self) -> str:
         return listing(self.topics)
 
-    def _pick(self, role: str, override: str | None) -> str | None:
+    def _pick(self, role: str, override: str | None) -> RoleChoice:
         types = ROLE_TYPES[role]
         if role == "lidar":
             types = (POINTCLOUD2, *sorted(self.custom_types))
-        return pick_topic(self.topics, role, override, types=types, where=self.name)
+        invalid: dict[str, str] = {}
+        if role == "imu" and override is None:  # orientation only from topics that carry it
+            for t in self.topics:
+                if t.msgtype in types and t.count:
+                    problem = orientation_problem(self._messages(t.name))
+                    if problem is not None:
+                        invalid[t.name] = problem
+        choice = pick_topic(
+            self.topics,
+            role,
+            override,
+            types=types,
+            where=self.name,
+            invalid=invalid,
+            by_rate=role == "imu",
+        )
+        if role == "imu" and choice.topic is None and invalid:
+            log.warning(
+                "%s: no IMU topic with orientation (%s); heading from the GNSS track",
+                self.name,
+                ", ".join(f"{k}: {v}" for k, v in invalid.items()),
+            )
+        return choice
 
     def pose_source(self) -> str:
         """``"navsatfix+imu"``, ``"navsatfix"`` (heading from the track) or ``"odometry"``."""

@@ -29,7 +29,8 @@ def inspect_drive(
 ) -> dict[str, Any]:
     """Summary of a drive for ``lidar2xodr inspect`` (JSON-ready, units in the keys).
 
-    Topics (type, count, rate), duration, driven distance, LiDAR points per frame and
+    Topics (type, count, rate), the topic chosen for each role with the reason and the
+    rejected topics with theirs, duration, driven distance, LiDAR points per frame and
     fields, per-point time, GNSS rate and gaps (intervals longer than ``gap_factor`` times
     the median), pose source, extrinsic, WGS84 bounding box; with ``osm`` the highway ways
     within ``osm_radius_m`` of the drive and their tags. Streams every LiDAR frame once,
@@ -55,6 +56,14 @@ def inspect_drive(
             ],
             "selection": {
                 k: getattr(reader.selection, k) for k in TopicSelection.__dataclass_fields__
+            },
+            "choices": {
+                role: {
+                    "topic": choice.topic,
+                    "reason": choice.reason,
+                    "rejected": [{"topic": t, "reason": r} for t, r in choice.rejected],
+                }
+                for role, choice in reader.choices.items()
             },
             "pose_source": trajectory.source,
             "gnss": _gnss_summary(trajectory, gap_factor=gap_factor),

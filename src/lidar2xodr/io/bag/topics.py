@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import logging
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 from lidar2xodr.errors import BagError
@@ -58,6 +58,15 @@ def listing(topics: Sequence[TopicInfo]) -> str:
     return "topics: " + (", ".join(f"{t.name} [{t.msgtype}]" for t in topics) or "none")
 
 
+@dataclass(frozen=True, slots=True)
+class RoleChoice:
+    """Why ``topic`` was chosen for a role (None: none fits) and why the others were not."""
+
+    topic: str | None
+    reason: str
+    rejected: tuple[tuple[str, str], ...] = ()
+
+
 def pick_topic(
     topics: Sequence[TopicInfo],
     role: str,
@@ -65,9 +74,14 @@ def pick_topic(
     *,
     types: tuple[str, ...],
     where: str,
-) -> str | None:
-    """The topic of ``role``: ``override`` (must exist, with one of ``types``), else the
-    topic of ``types`` with most messages; None when there is none."""
+    invalid: Mapping[str, str] | None = None,
+    by_rate: bool = False,
+) -> RoleChoice:
+    """The topic of ``role``: ``override`` (must exist, with one of ``types``), else among
+    the topics of ``types`` with messages and not in ``invalid`` (topic -> why unusable) the
+    one with most messages, or with ``by_rate`` the highest rate (then most messages)."""
+    invalid = invalid or {}
+    candidates = [t for t in topics if t.msgtype in types]
     if override is not None:
         info = next((t for t in topics if t.name == override), None)
         if info is None:
@@ -77,11 +91,26 @@ def pick_topic(
             expected = " or ".join(types)
             msg = f"{where}: topic {override} has type {info.msgtype}, expected {expected}"
             raise BagError(msg)
-        return override
-    candidates = [t for t in topics if t.msgtype in types and t.count > 0]
-    if not candidates:
-        return None
-    best = max(candidates, key=lambda t: t.count)
-    if len(candidates) > 1:
-        log.info("%s: %d %s topics, using %s", where, len(candidates), role, best.name)
-    return best.name
+        others = tuple((t.name, "not the given topic") for t in candidates if t.name != override)
+        return RoleChoice(override, "given on the command line", others)
+    rejected = [(t.name, "no messages") for t in candidates if t.count == 0]
+    rejected += [(t.name, invalid[t.name]) for t in candidates if t.count and t.name in invalid]
+    usable = [t for t in candidates if t.count > 0 and t.name not in invalid]
+    if not usable:
+        return RoleChoice(None, "no usable topic" if candidates else "no topic", tuple(rejected))
+
+    def key(t: TopicInfo) -> tuple[float, int, str]:
+        return ((t.rate_hz if by_rate else 0.0), t.count, t.name)
+
+    best = max(usable, key=key)
+    criterion = "highest rate" if by_rate else "most messages"
+    for t in sorted(usable, key=key, reverse=True)[1:]:
+        lower = f"lower rate ({t.rate_hz:.1f} Hz)" if by_rate else f"fewer messages ({t.count})"
+        rejected.append((t.name, lower))
+    if rejected:
+        log.info("%s: %s topic %s (%s); not %s", where, role, best.name, criterion, rejected)
+    detail = f"{best.rate_hz:.1f} Hz" if by_rate else str(best.count)
+    reason = f"{criterion} ({detail})"
+    if by_rate and invalid:
+        reason = f"valid, {reason}"
+    return RoleChoice(best.name, reason, tuple(rejected))

@@ -1,0 +1,144 @@
+"""INS/GNSS topic choice (issue 15 item 2): orientation only from Imu topics that carry it,
+chosen by validity then rate, and explained by ``inspect``."""
+
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from lidar2xodr.cli import main
+from lidar2xodr.errors import BagError
+from lidar2xodr.io.bag import DriveReader
+from lidar2xodr.io.bag_writer import BagWriter
+from lidar2xodr.model import LidarFrame, Transform
+from lidar2xodr.pipeline.inputs import read_poses
+
+T0_NS = 1_700_000_000_000_000_000
+NO_ORIENTATION = "no orientation (orientation_covariance[0] = -1)"
+TOPICS = {"lidar": None, "fix": None, "imu": None, "odom": None}
+
+
+def _yaw_quat(yaw: float) -> np.ndarray:
+    return np.array([0.0, 0.0, np.sin(yaw / 2), np.cos(yaw / 2)])
+
+
+def _drive(
+    path: Path,
+    *,
+    ins_hz: float | None = 50.0,
+    livox_imu: bool = True,
+    extra: tuple[str, float, str] | None = None,
+) -> Path:
+    """2 s drive east; INS on /imu/data (yaw 0.3 rad) at ``ins_hz``, the Livox built-in IMU
+    on /livox/imu at 200 Hz without orientation; ``extra`` = (topic, Hz, "valid"/"zero")."""
+    storage = "ros1" if path.suffix == ".bag" else "sqlite3"
+    with BagWriter(path, storage=storage) as w:
+        w.write_tf_static(
+            [Transform("base_link", "livox_frame", np.zeros(3), np.array([0, 0, 0, 1.0]))], T0_NS
+        )
+        for k in range(401):  # 5 ms steps
+            t_ns = T0_NS + k * 5_000_000
+            if livox_imu:
+                w.write_imu(t_ns, None, frame_id="livox_frame", topic="/livox/imu")
+            if ins_hz is not None and k % round(200 / ins_hz) == 0:
+                w.write_imu(t_ns, _yaw_quat(0.3))
+            if extra is not None and k % round(200 / extra[1]) == 0:
+                q = _yaw_quat(-0.5) if extra[2] == "valid" else np.zeros(4)
+                w.write_imu(t_ns, q, topic=extra[0])
+            if k % 20 == 0:
+                w.write_fix(t_ns, 48.0, 9.0 + k * 1e-6, 300.0, 0.02)
+                xyz = np.ones((5, 3), np.float32)
+                times = np.full(5, t_ns, np.int64)
+                w.write_lidar(
+                    LidarFrame(t_ns, xyz, np.ones(5, np.float32), times, "livox_frame", True)
+                )
+    return path
+
+
+def test_the_livox_built_in_imu_is_not_the_ins(tmp_path: Path) -> None:
+    """The bug of issue 15: /livox/imu has 4x the messages of /imu/data but no orientation."""
+    bag = _drive(tmp_path / "drive.bag")
+    with DriveReader([bag]) as reader:
+        assert reader.selection.imu == "/imu/data"
+        choice = reader.choices["imu"]
+        assert choice.reason == "valid, highest rate (50.0 Hz)"
+        assert choice.rejected == (("/livox/imu", NO_ORIENTATION),)
+        trajectory = reader.read_trajectory()
+    assert trajectory.source == "navsatfix+imu"
+    np.testing.assert_allclose(trajectory.orientation_xyzw, [_yaw_quat(0.3)] * 21, atol=1e-12)
+
+
+def test_build_reads_the_ins_orientation(tmp_path: Path) -> None:
+    """``build`` reads poses through pipeline.inputs.read_poses: no more 'no valid orientation'."""
+    poses = read_poses(_drive(tmp_path / "drive"), TOPICS, None)
+    assert poses.trajectory.source == "navsatfix+imu"
+    np.testing.assert_allclose(poses.trajectory.orientation_xyzw[0], _yaw_quat(0.3), atol=1e-12)
+
+
+def test_valid_imus_by_rate_and_invalid_ones_named(tmp_path: Path) -> None:
+    bag = _drive(tmp_path / "drive", ins_hz=20.0, extra=("/imu/fast", 100.0, "valid"))
+    with DriveReader([bag]) as reader:
+        choice = reader.choices["imu"]
+        assert choice.topic == "/imu/fast"
+        assert choice.rejected == (
+            ("/livox/imu", NO_ORIENTATION),
+            ("/imu/data", "lower rate (20.0 Hz)"),
+        )
+        np.testing.assert_allclose(
+            reader.read_trajectory().orientation_xyzw[3], _yaw_quat(-0.5), atol=1e-12
+        )
+    bag = _drive(tmp_path / "zero", extra=("/imu/zero", 100.0, "zero"))
+    with DriveReader([bag]) as reader:
+        assert reader.selection.imu == "/imu/data"
+        assert ("/imu/zero", "no orientation (zero or non-finite quaternion)") in (
+            reader.choices["imu"].rejected
+        )
+
+
+def test_no_imu_with_orientation_falls_back_to_the_track(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    bag = _drive(tmp_path / "drive", ins_hz=None)
+    with caplog.at_level(logging.WARNING), DriveReader([bag]) as reader:
+        assert reader.selection.imu is None
+        assert reader.pose_source() == "navsatfix"
+        yaw = reader.read_trajectory().orientation_xyzw
+    np.testing.assert_allclose(yaw, [[0, 0, 0, 1.0]] * 21, atol=1e-9)  # east: yaw 0
+    assert f"{bag}: no IMU topic with orientation (/livox/imu: {NO_ORIENTATION})" in caplog.text
+
+
+def test_an_imu_topic_given_without_orientation_is_an_error(tmp_path: Path) -> None:
+    bag = _drive(tmp_path / "drive")
+    with DriveReader([bag], imu_topic="/livox/imu") as reader:
+        assert reader.choices["imu"].reason == "given on the command line"
+        with pytest.raises(BagError, match=r"drive: IMU topic /livox/imu has no valid orientation"):
+            reader.read_trajectory()
+
+
+def test_inspect_says_which_topic_and_why(tmp_path: Path) -> None:
+    bag = _drive(tmp_path / "drive", extra=("/imu/slow", 10.0, "valid"))
+    result = CliRunner().invoke(main, ["inspect", "--json", str(bag)])
+    assert result.exit_code == 0, result.output
+    choices = json.loads(result.stdout)["choices"]
+    assert choices["imu"] == {
+        "topic": "/imu/data",
+        "reason": "valid, highest rate (50.0 Hz)",
+        "rejected": [
+            {"topic": "/livox/imu", "reason": NO_ORIENTATION},
+            {"topic": "/imu/slow", "reason": "lower rate (10.0 Hz)"},
+        ],
+    }
+    assert choices["lidar"]["topic"] == "/livox/lidar"
+    assert choices["fix"]["reason"] == "most messages (21)"
+    result = CliRunner().invoke(main, ["inspect", str(bag)])
+    assert result.exit_code == 0, result.output
+    line = next(x for x in result.stdout.splitlines() if x.startswith("imu topic"))
+    assert line.split(None, 2)[2] == (
+        f"/imu/data (valid, highest rate (50.0 Hz)); rejected /livox/imu ({NO_ORIENTATION}), "
+        "/imu/slow (lower rate (10.0 Hz))"
+    )
