@@ -172,6 +172,12 @@ def inspect_cmd(
     _echo_inspect(report)
 
 
+def _lever_text(lever: dict[str, Any]) -> str:
+    if lever["found"]:
+        return f"{lever['frame']} at {lever['translation_m']} m in base_link (tf_static)"
+    return f"none (GNSS frame {lever['frame'] or '-'})"
+
+
 def _choice_row(role: str, choice: dict[str, Any]) -> tuple[str, str]:
     text = f"{choice['topic'] or '-'} ({choice['reason']})"
     if choice["rejected"]:
@@ -200,6 +206,7 @@ def _echo_inspect(report: dict[str, Any]) -> None:
         ("distance_m", gnss["distance_m"]),
         *(_choice_row(role, choice) for role, choice in report["choices"].items()),
         ("pose source", report["pose_source"]),
+        ("gnss lever arm", _lever_text(report["gnss_lever_arm"])),
         (
             "gnss",
             f"{gnss['fixes']} fixes, {gnss['rate_hz']:.2f} Hz, {gnss['gaps']} gaps, "

@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Protocol, cast
 import numpy as np
 
 from lidar2xodr.errors import InputError
-from lidar2xodr.model import FloatArray, IntArray, matrix_to_quat, quat_to_matrix
+from lidar2xodr.model import FloatArray, IntArray, Transform, matrix_to_quat, quat_to_matrix
 
 if TYPE_CHECKING:
     from lidar2xodr.geo import LocalFrame
@@ -293,7 +293,8 @@ def write_drive(
     """Record the drive into a ROS bag at ``bag_path``, every message in time order.
 
     Topics (see :mod:`lidar2xodr.io.bag_writer`): ``/tf_static`` (base_link -> roof_link ->
-    livox_frame), GNSS fix + IMU at ``gnss.rate_hz``, LiDAR frames at ``lidar.rate_hz``
+    livox_frame, and base_link -> gnss_link with a GNSS lever arm), GNSS fix (of the antenna,
+    frame gnss_link, with a lever arm) + IMU at ``gnss.rate_hz``, LiDAR frames at ``lidar.rate_hz``
     (livox_pointcloud2, per-point time) and the object list at each LiDAR frame stamp.
     ``progress`` is called with the finished fraction (0-1) after each LiDAR frame.
     """
@@ -310,10 +311,16 @@ def write_drive(
     points = n_rays = 0
     next_fix = 0
     kind = cast("Storage", storage)
+    mounts: list[Transform] = list(mount_transforms(lidar))
+    fix_frame = "base_link"
+    if any(gnss.lever_arm_m):
+        fix_frame = "gnss_link"
+        lever = np.asarray(gnss.lever_arm_m, dtype=np.float64)
+        mounts = [*mounts, Transform("base_link", fix_frame, lever, np.array([0, 0, 0, 1.0]))]
     with BagWriter(bag_path, storage=kind, lidar_format="livox_pointcloud2") as bag:
-        bag.write_tf_static(mount_transforms(lidar), int(ego.time_ns[0]))
+        bag.write_tf_static(mounts, int(ego.time_ns[0]))
         for k, stamp in enumerate(stamps):
-            next_fix = _write_fixes(bag, fixes, next_fix, int(stamp))
+            next_fix = _write_fixes(bag, fixes, next_fix, int(stamp), fix_frame)
             bag.write_objects(int(stamp), objects_in_view(traffic, ego, int(stamp), lidar))
             frame, n_cast = simulate_frame(road, ego, traffic, lidar, rng, stamp_ns=int(stamp))
             bag.write_lidar(frame)
@@ -321,15 +328,18 @@ def write_drive(
             n_rays += n_cast
             if progress is not None:
                 progress((k + 1) / len(stamps))
-        _write_fixes(bag, fixes, next_fix, int(ego.time_ns[-1]) + 1)
+        _write_fixes(bag, fixes, next_fix, int(ego.time_ns[-1]) + 1, fix_frame)
     distance = float(np.sum(np.linalg.norm(np.diff(ego.position_m, axis=0), axis=1)))
     duration = float(ego.time_ns[-1] - ego.time_ns[0]) * 1e-9
     log.info("%s: %d frames, %d points of %d rays", bag_path, len(stamps), points, n_rays)
     return DriveStats(len(stamps), points, duration, distance, n_rays)
 
 
-def _write_fixes(bag: BagWriter, fixes: GnssSamples, start: int, until_ns: int) -> int:
-    """Write the GNSS/IMU samples from index ``start`` with time < ``until_ns``."""
+def _write_fixes(
+    bag: BagWriter, fixes: GnssSamples, start: int, until_ns: int, fix_frame: str
+) -> int:
+    """Write the GNSS/IMU samples from index ``start`` with time < ``until_ns``; the fixes
+    in ``fix_frame`` (the antenna's frame when it has a lever arm)."""
     stop = int(np.searchsorted(fixes.time_ns, until_ns, side="left"))
     for i in range(start, stop):
         time_ns = int(fixes.time_ns[i])
@@ -339,6 +349,7 @@ def _write_fixes(bag: BagWriter, fixes: GnssSamples, start: int, until_ns: int) 
             float(fixes.lon_deg[i]),
             float(fixes.alt_m[i]),
             float(fixes.sigma_m[i]),
+            fix_frame,
         )
         bag.write_imu(
             time_ns,

@@ -43,6 +43,8 @@ class GnssParams:
     degraded: tuple[tuple[float, float, float], ...] = ()
     pitch_roll_sigma_deg: float = 0.01
     vertical_factor: float = 1.5
+    #: antenna position in base_link (m); non-zero: fixes are of the antenna, frame gnss_link
+    lever_arm_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True, slots=True)
@@ -84,6 +86,8 @@ def simulate_gnss(
     white = _white_sigma(params, elapsed_s)
     error = _position_error(params, rng, white, 1.0 / params.rate_hz)
     noisy = position + error
+    if any(params.lever_arm_m):  # the antenna, not base_link, is where the fix is
+        noisy = noisy + rot @ np.asarray(params.lever_arm_m, dtype=np.float64)
     lat, lon = road.frame.to_latlon(noisy[:, 0], noisy[:, 1])
     rot_noisy = rot @ _attitude_noise(params, rng, time_ns.size)
     enu = map_to_enu_orientation(Rotation.from_matrix(rot_noisy).as_quat(), lat, lon, road.frame)

@@ -132,6 +132,35 @@ def odometry_trajectory(
     return Trajectory(time_ns, lat, lon, alt0 + arr[:, 2], quat, sigma, BASE_FRAME, "odometry")
 
 
+#: WGS84 semi-major axis (m) and first eccentricity squared
+_WGS84_A_M = 6_378_137.0
+_WGS84_E2 = 6.694379990141317e-3
+
+
+def antenna_to_base(
+    lat_deg: FloatArray,
+    lon_deg: FloatArray,
+    alt_m: FloatArray,
+    orientation_xyzw: FloatArray,
+    lever_arm_m: FloatArray,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """WGS84 positions of base_link from those of a GNSS antenna at ``lever_arm_m`` (3,)
+    in base_link: minus the lever arm turned into ENU by ``orientation_xyzw`` (N, 4), moved
+    on the ellipsoid surface with its meridian and prime-vertical radii, as the map frame
+    (a tmerc of scale 1 on the ellipsoid) measures metres; exact to micrometres for
+    metre-long arms."""
+    from scipy.spatial.transform import Rotation
+
+    enu_m = Rotation.from_quat(orientation_xyzw).apply(np.asarray(lever_arm_m, np.float64))
+    lat_rad = np.radians(lat_deg)
+    w = 1.0 - _WGS84_E2 * np.sin(lat_rad) ** 2
+    meridian_m = _WGS84_A_M * (1.0 - _WGS84_E2) / w**1.5
+    vertical_m = _WGS84_A_M / np.sqrt(w)
+    lat = lat_deg - np.degrees(enu_m[:, 1] / meridian_m)
+    lon = lon_deg - np.degrees(enu_m[:, 0] / (vertical_m * np.cos(lat_rad)))
+    return lat, lon, alt_m - enu_m[:, 2]
+
+
 def track_orientation(lat_deg: FloatArray, lon_deg: FloatArray) -> FloatArray:
     """Yaw-only ENU quaternions from the GNSS track (used when there is no IMU)."""
     east = (

@@ -17,6 +17,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any, Self
 
+import numpy as np
 from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.rosbag1 import ReaderError as Reader1Error
 from rosbags.rosbag2 import ReaderError as Reader2Error
@@ -26,6 +27,7 @@ from rosbags.typesys import TypesysError
 from lidar2xodr.errors import BagError
 from lidar2xodr.io.bag.ins import (
     BASE_FRAME,
+    antenna_to_base,
     imu_orientation,
     odometry_trajectory,
     orientation_problem,
@@ -122,6 +124,9 @@ class DriveReader:
         self.odom_origin = odom_origin
         self.lidar_noise: NoiseLevel = lidar_noise
         self._warned_time = False
+        #: the NavSatFix frame_id and base_link <- it, set by read_trajectory (None: no arm)
+        self.gnss_frame: str | None = None
+        self.lever_arm: Transform | None = None
         self._reader: AnyReader | None = open_any_reader(self.paths, self.name)
         try:
             self._setup(
@@ -396,7 +401,41 @@ class DriveReader:
         )
         orientation = self._imu_orientation(time_ns) if with_imu else track_orientation(lat, lon)
         source = "navsatfix+imu" if with_imu else "navsatfix"
+        lever = self.gnss_lever_arm(frame_id)
+        self.gnss_frame, self.lever_arm = frame_id, lever
+        if lever is not None:
+            lat, lon, alt = antenna_to_base(lat, lon, alt, orientation, lever.translation_m)
+            frame_id = BASE_FRAME
         return Trajectory(time_ns, lat, lon, alt, orientation, sigma_m, frame_id, source)
+
+    def gnss_lever_arm(self, frame_id: str) -> Transform | None:
+        """base_link <- GNSS ``frame_id`` through ``/tf_static`` (its translation is where the
+        antenna sits in base_link); None for base_link or an empty frame, and, with a
+        warning, for a frame the static tree does not connect to base_link."""
+        frame_id = frame_id.lstrip("/")
+        if frame_id in ("", BASE_FRAME):
+            return None
+        edges = self._static_transforms()
+        found = chain(edges, BASE_FRAME, frame_id)
+        if found is None:
+            log.warning(
+                "%s: GNSS frame %s has no transform to %s on /tf_static; its positions are "
+                "taken as %s's (no lever arm)",
+                self.name,
+                frame_id,
+                BASE_FRAME,
+                BASE_FRAME,
+            )
+            return None
+        log.info(
+            "%s: GNSS antenna %s at %s m in %s: positions moved to %s",
+            self.name,
+            frame_id,
+            np.round(found.translation_m, 3).tolist(),
+            BASE_FRAME,
+            BASE_FRAME,
+        )
+        return found
 
     def _imu_orientation(self, at_ns: IntArray) -> FloatArray:
         imu = self.selection.imu

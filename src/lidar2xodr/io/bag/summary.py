@@ -66,6 +66,13 @@ def inspect_drive(
                 for role, choice in reader.choices.items()
             },
             "pose_source": trajectory.source,
+            "gnss_lever_arm": {
+                "frame": reader.gnss_frame,
+                "found": reader.lever_arm is not None,
+                "translation_m": None
+                if reader.lever_arm is None
+                else [float(v) for v in reader.lever_arm.translation_m],
+            },
             "gnss": _gnss_summary(trajectory, gap_factor=gap_factor),
             "lidar": _lidar_summary(reader),
             "extrinsic": _extrinsic_summary(reader),
