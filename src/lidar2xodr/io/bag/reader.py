@@ -87,8 +87,10 @@ class DriveReader:
     """Streaming reader of one drive recorded in one or more bags (paper III-A input).
 
     ``paths``: one ROS 2 bag folder (sqlite3 or MCAP) or ROS 1 ``.bag`` files. Topics are
-    auto-detected by message type (the one with most messages wins); ``*_topic`` overrides
-    win and must exist. ``calib``: YAML of :mod:`lidar2xodr.io.calib`, used when given.
+    auto-detected by message type (the one with most messages wins; for the IMU the
+    highest rate among the topics that carry an orientation); ``*_topic`` overrides win and
+    must exist; ``choices`` says what was chosen per role and why. ``calib``: YAML of
+    :mod:`lidar2xodr.io.calib`, used when given.
     ``odom_origin``: (lat_deg, lon_deg, alt_m) of the odometry frame origin; only then is
     ``nav_msgs/Odometry`` accepted as pose source (without NavSatFix): its frame is taken
     as the local transverse Mercator (scale 1) at that origin, x east, y north, z up —
