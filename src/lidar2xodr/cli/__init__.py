@@ -142,7 +142,8 @@ def inspect_cmd(
     calib: Path | None,
 ) -> None:
     """Summarise a drive: topics, LiDAR, GNSS, extrinsic (and OSM ways near it)."""
-    from lidar2xodr.io.rosbag import inspect_drive
+    from lidar2xodr.config import SegmentationConfig
+    from lidar2xodr.io.bag import inspect_drive
 
     report = inspect_drive(
         bags,
@@ -151,6 +152,7 @@ def inspect_cmd(
         imu_topic=imu_topic,
         calib=calib,
         osm=osm_path,
+        lidar_noise=SegmentationConfig().livox_noise,
     )
     if osm_path is not None:
         from lidar2xodr.io.osm import read_osm

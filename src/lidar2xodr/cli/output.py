@@ -37,6 +37,21 @@ def _cell(value: Any) -> str:
     return str(value)
 
 
+def _lever_text(lever: dict[str, Any]) -> str:
+    if lever["found"]:
+        return f"{lever['frame']} at {lever['translation_m']} m in base_link (tf_static)"
+    return f"none (GNSS frame {lever['frame'] or '-'})"
+
+
+def _choice_row(role: str, choice: dict[str, Any]) -> tuple[str, str]:
+    text = f"{choice['topic'] or '-'} ({choice['reason']})"
+    if choice["rejected"]:
+        text += "; rejected " + ", ".join(
+            f"{r['topic']} ({r['reason']})" for r in choice["rejected"]
+        )
+    return f"{role} topic", text
+
+
 def echo_inspect(report: dict[str, Any]) -> None:
     gnss, lidar, ext = report["gnss"], report["lidar"], report["extrinsic"]
     echo_table(
@@ -54,7 +69,9 @@ def echo_inspect(report: dict[str, Any]) -> None:
         ("bags", ", ".join(report["bags"])),
         ("duration_s", report["duration_s"]),
         ("distance_m", gnss["distance_m"]),
+        *(_choice_row(role, choice) for role, choice in report["choices"].items()),
         ("pose source", report["pose_source"]),
+        ("gnss lever arm", _lever_text(report["gnss_lever_arm"])),
         (
             "gnss",
             f"{gnss['fixes']} fixes, {gnss['rate_hz']:.2f} Hz, {gnss['gaps']} gaps, "
@@ -63,8 +80,9 @@ def echo_inspect(report: dict[str, Any]) -> None:
         ("lidar", f"{lidar['topic']}: {lidar['frames']} frames, {lidar['points']} points"),
         ("points/frame", f"min {ppf['min']} mean {ppf['mean']:.1f} max {ppf['max']}"),
         ("fields", ", ".join(lidar["fields"])),
-        ("per-point time", "yes" if lidar["per_point_time"] else "no"),
+        ("per-point time", "yes" if lidar["per_point_time"] else "no (estimated from order)"),
         ("dropped non-finite", lidar["dropped_nonfinite"]),
+        ("dropped Livox noise", f"{lidar['dropped_noise']} ({lidar['noise_level']} or surer)"),
         ("extrinsic", extrinsic),
         ("bbox lat", f"{box['lat_min']:.7f} .. {box['lat_max']:.7f}"),
         ("bbox lon", f"{box['lon_min']:.7f} .. {box['lon_max']:.7f}"),

@@ -15,8 +15,8 @@ from rosbags.rosbag2 import Writer as Writer2
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from lidar2xodr.errors import BagError
+from lidar2xodr.io.bag import DriveReader, decode_pointcloud2
 from lidar2xodr.io.bag_writer import BagWriter
-from lidar2xodr.io.rosbag import DriveReader, decode_pointcloud2
 from lidar2xodr.model import LidarFrame, Transform
 
 T0_NS = 1_650_000_000_123_456_789
@@ -313,7 +313,7 @@ def test_decode_relative_t_and_velodyne_ring() -> None:
         4,
         pts.tobytes(),
     )
-    xyz, intensity, time_ns, has_time, dropped = decode_pointcloud2(msg, where="b /c")
+    xyz, intensity, time_ns, has_time, dropped, _ = decode_pointcloud2(msg, where="b /c")
     np.testing.assert_array_equal(xyz[:, 0], [1, 2, 3])
     np.testing.assert_array_equal(intensity, [5, 6, 7])
     np.testing.assert_array_equal(time_ns, 10**9 + np.array([0, 10, 20]))
@@ -322,7 +322,7 @@ def test_decode_relative_t_and_velodyne_ring() -> None:
 
 def test_decode_without_time_uses_stamp() -> None:
     msg = _cloud([("x", 0, F32), ("y", 4, F32), ("z", 8, F32), ("intensity", 12, F32)], 16, 3)
-    _, _, time_ns, has_time, dropped = decode_pointcloud2(msg, where="b /c")
+    _, _, time_ns, has_time, dropped, _ = decode_pointcloud2(msg, where="b /c")
     np.testing.assert_array_equal(time_ns, [10**9] * 3)
     assert not has_time and dropped == 0
 

@@ -1,0 +1,175 @@
+"""GNSS/INS poses: NavSatFix positions, Imu orientations, nav_msgs/Odometry (paper III-A).
+
+Each reader takes the (msgtype, bag time ns, message) stream of its topic; ``where`` names
+the bag and topic in errors (``"<bag>: IMU topic /imu"``). Orientations are ENU
+quaternions (x, y, z, w), REP-103.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from typing import Any
+
+import numpy as np
+
+from lidar2xodr.errors import BagError
+from lidar2xodr.io.bag.typestore import stamp_ns as _stamp_ns
+from lidar2xodr.model import FloatArray, IntArray, Trajectory
+
+BASE_FRAME = "base_link"
+
+#: (msgtype, bag time ns, message) of one topic, in time order
+Messages = Iterable[tuple[str, int, Any]]
+
+
+def read_fixes(
+    messages: Messages, *, where: str
+) -> tuple[IntArray, FloatArray, FloatArray, FloatArray, FloatArray, str]:
+    """Valid fixes sorted by header time: time ns, lat deg, lon deg, alt m, sigma m, frame_id.
+
+    Fixes with status NO_FIX or non-finite values are dropped. ``sigma`` is the mean of the
+    east and north standard deviations of the covariance (NaN if unknown).
+    """
+    rows: list[tuple[int, float, float, float, float]] = []
+    frame_id = BASE_FRAME
+    for _, bag_ns, msg in messages:
+        values = (msg.latitude, msg.longitude, msg.altitude)
+        if int(msg.status.status) < 0 or not all(math.isfinite(v) for v in values):
+            continue
+        cov = msg.position_covariance
+        sigma = math.sqrt(max(cov[0], 0.0)) / 2 + math.sqrt(max(cov[4], 0.0)) / 2
+        if int(msg.position_covariance_type) == 0:
+            sigma = math.nan
+        rows.append((_stamp_ns(msg.header.stamp) or bag_ns, *values, sigma))
+        frame_id = str(msg.header.frame_id) or frame_id
+    if not rows:
+        msg_ = f"{where} has no valid fix"
+        raise BagError(msg_)
+    rows.sort(key=lambda r: r[0])
+    time_ns = np.array([r[0] for r in rows], dtype=np.int64)
+    table = np.array([r[1:] for r in rows], dtype=np.float64)
+    lat, lon, alt, sigma_m = (table[:, i].copy() for i in range(4))
+    return time_ns, lat, lon, alt, sigma_m, frame_id
+
+
+def _orientation(msg: Any) -> tuple[float, float, float, float] | None:
+    """The Imu message's quaternion if it carries one: ``orientation_covariance[0]`` is not
+    -1 (REP-145: no orientation estimate) and the quaternion is finite and non-zero."""
+    if float(msg.orientation_covariance[0]) == -1.0:
+        return None
+    q = msg.orientation
+    quat = (float(q.x), float(q.y), float(q.z), float(q.w))
+    return quat if all(math.isfinite(v) for v in quat) and any(quat) else None
+
+
+def orientation_problem(messages: Messages, *, sample: int = 20) -> str | None:
+    """Why an Imu topic gives no orientation (None: it does), judged on its first
+    ``sample`` messages: the Livox built-in IMU sets ``orientation_covariance[0] = -1``."""
+    flagged = zero = 0
+    for k, (_, _, msg) in enumerate(messages):
+        if _orientation(msg) is not None:
+            return None
+        if float(msg.orientation_covariance[0]) == -1.0:
+            flagged += 1
+        else:
+            zero += 1
+        if k + 1 >= sample:
+            break
+    if flagged >= zero:
+        return "no orientation (orientation_covariance[0] = -1)"
+    return "no orientation (zero or non-finite quaternion)"
+
+
+def imu_orientation(messages: Messages, at_ns: IntArray, *, where: str) -> FloatArray:
+    """IMU orientation slerped to ``at_ns`` (held at the ends), (N, 4) xyzw; messages
+    without orientation (see :func:`orientation_problem`) are skipped."""
+    from scipy.spatial.transform import Rotation, Slerp
+
+    times: list[int] = []
+    quats: list[tuple[float, float, float, float]] = []
+    for _, bag_ns, msg in messages:
+        quat = _orientation(msg)
+        if quat is not None:
+            times.append(_stamp_ns(msg.header.stamp) or bag_ns)
+            quats.append(quat)
+    if not times:
+        msg_ = f"{where} has no valid orientation"
+        raise BagError(msg_)
+    order = np.argsort(np.array(times), kind="stable")
+    t_ns = np.array(times, dtype=np.int64)[order]
+    t_ns, unique = np.unique(t_ns, return_index=True)
+    q_arr = np.array(quats)[order][unique]
+    if t_ns.size == 1:
+        return np.repeat(q_arr / np.linalg.norm(q_arr), at_ns.size, axis=0)
+    rel_s = (t_ns - t_ns[0]) / 1e9
+    at_s = np.clip((at_ns - t_ns[0]) / 1e9, 0.0, rel_s[-1])
+    out: FloatArray = Slerp(rel_s, Rotation.from_quat(q_arr))(at_s).as_quat()
+    # keep the sign convention of the samples (w >= 0 where the input had it)
+    return out
+
+
+def odometry_trajectory(
+    messages: Messages, origin: tuple[float, float, float], *, where: str
+) -> Trajectory:
+    """Poses of nav_msgs/Odometry in the local tmerc at ``origin`` (lat, lon, alt)."""
+    from lidar2xodr.geo import LocalFrame
+
+    rows = []
+    for _, bag_ns, msg in messages:
+        p, q = msg.pose.pose.position, msg.pose.pose.orientation
+        rows.append((_stamp_ns(msg.header.stamp) or bag_ns, p.x, p.y, p.z, q.x, q.y, q.z, q.w))
+    if not rows:
+        msg_ = f"{where} has no messages"
+        raise BagError(msg_)
+    rows.sort(key=lambda r: r[0])
+    arr = np.array([r[1:] for r in rows], dtype=np.float64)
+    lat0, lon0, alt0 = origin
+    lat, lon = LocalFrame(lat0, lon0).to_latlon(arr[:, 0], arr[:, 1])
+    quat = arr[:, 3:7] / np.linalg.norm(arr[:, 3:7], axis=1, keepdims=True)
+    time_ns = np.array([r[0] for r in rows], dtype=np.int64)
+    sigma = np.full(time_ns.size, np.nan)
+    return Trajectory(time_ns, lat, lon, alt0 + arr[:, 2], quat, sigma, BASE_FRAME, "odometry")
+
+
+#: WGS84 semi-major axis (m) and first eccentricity squared
+_WGS84_A_M = 6_378_137.0
+_WGS84_E2 = 6.694379990141317e-3
+
+
+def antenna_to_base(
+    lat_deg: FloatArray,
+    lon_deg: FloatArray,
+    alt_m: FloatArray,
+    orientation_xyzw: FloatArray,
+    lever_arm_m: FloatArray,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """WGS84 positions of base_link from those of a GNSS antenna at ``lever_arm_m`` (3,)
+    in base_link: minus the lever arm turned into ENU by ``orientation_xyzw`` (N, 4), moved
+    on the ellipsoid surface with its meridian and prime-vertical radii, as the map frame
+    (a tmerc of scale 1 on the ellipsoid) measures metres; exact to micrometres for
+    metre-long arms."""
+    from scipy.spatial.transform import Rotation
+
+    enu_m = Rotation.from_quat(orientation_xyzw).apply(np.asarray(lever_arm_m, np.float64))
+    lat_rad = np.radians(lat_deg)
+    w = 1.0 - _WGS84_E2 * np.sin(lat_rad) ** 2
+    meridian_m = _WGS84_A_M * (1.0 - _WGS84_E2) / w**1.5
+    vertical_m = _WGS84_A_M / np.sqrt(w)
+    lat = lat_deg - np.degrees(enu_m[:, 1] / meridian_m)
+    lon = lon_deg - np.degrees(enu_m[:, 0] / (vertical_m * np.cos(lat_rad)))
+    return lat, lon, alt_m - enu_m[:, 2]
+
+
+def track_orientation(lat_deg: FloatArray, lon_deg: FloatArray) -> FloatArray:
+    """Yaw-only ENU quaternions from the GNSS track (used when there is no IMU)."""
+    east = (
+        np.gradient(np.radians(lon_deg)) * np.cos(np.radians(lat_deg))
+        if lat_deg.size > 1
+        else np.zeros(1)
+    )
+    north = np.gradient(np.radians(lat_deg)) if lat_deg.size > 1 else np.zeros(1)
+    yaw = np.arctan2(north, east)
+    return np.stack(
+        [np.zeros_like(yaw), np.zeros_like(yaw), np.sin(yaw / 2), np.cos(yaw / 2)], axis=1
+    )

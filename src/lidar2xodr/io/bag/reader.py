@@ -1,0 +1,544 @@
+"""The drive reader: one or more bags opened with rosbags, streamed in time order (paper III-A).
+
+Everything streams through :class:`rosbags.highlevel.AnyReader`; no reader keeps more than
+one message (plus the small pose topics) in memory. Times are integer nanoseconds since the
+Unix epoch. The message readers live in their own modules: :mod:`.lidar`, :mod:`.ins`,
+:mod:`.transforms`, :mod:`.objects`; the topic choice in :mod:`.topics`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import sqlite3
+import struct
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from types import TracebackType
+from typing import Any, Self
+
+import numpy as np
+from rosbags.highlevel import AnyReader, AnyReaderError
+from rosbags.rosbag1 import ReaderError as Reader1Error
+from rosbags.rosbag2 import ReaderError as Reader2Error
+from rosbags.serde import SerdeError
+from rosbags.typesys import TypesysError
+
+from lidar2xodr.errors import BagError
+from lidar2xodr.io.bag.ins import (
+    BASE_FRAME,
+    antenna_to_base,
+    imu_orientation,
+    odometry_trajectory,
+    orientation_problem,
+    read_fixes,
+    track_orientation,
+)
+from lidar2xodr.io.bag.lidar import (
+    CUSTOM_POINT_NAMES,
+    NoiseLevel,
+    Points,
+    decode_custom_msg,
+    decode_pointcloud2,
+    is_custom_msg,
+)
+from lidar2xodr.io.bag.objects import detected_object
+from lidar2xodr.io.bag.topics import (
+    ROLE_TYPES,
+    RoleChoice,
+    TopicInfo,
+    TopicSelection,
+    listing,
+    pick_topic,
+    rate_hz,
+)
+from lidar2xodr.io.bag.transforms import chain, static_edges
+from lidar2xodr.io.bag.typestore import (
+    CUSTOM_MSGS,
+    POINTCLOUD2,
+    TFMESSAGE,
+    make_typestore,
+    stamp_ns,
+)
+from lidar2xodr.io.calib import read_calib
+from lidar2xodr.model import DetectedObject, FloatArray, IntArray, LidarFrame, Trajectory, Transform
+
+log = logging.getLogger(__name__)
+
+#: what rosbags, sqlite3 and the MCAP/zstd readers raise on unreadable or corrupt bags
+ROSBAGS_ERRORS: tuple[type[BaseException], ...] = (
+    AnyReaderError,
+    Reader1Error,
+    Reader2Error,
+    SerdeError,
+    TypesysError,
+    sqlite3.Error,
+    struct.error,
+    OSError,
+    EOFError,
+    KeyError,
+    IndexError,
+    ValueError,
+    AssertionError,
+)
+
+
+class DriveReader:
+    """Streaming reader of one drive recorded in one or more bags (paper III-A input).
+
+    ``paths``: one ROS 2 bag folder (sqlite3 or MCAP) or ROS 1 ``.bag`` files. Topics are
+    auto-detected by message type (the one with most messages wins; for the IMU the
+    highest rate among the topics that carry an orientation); ``*_topic`` overrides win and
+    must exist; ``choices`` says what was chosen per role and why. ``calib``: YAML of
+    :mod:`lidar2xodr.io.calib`, used when given.
+    ``odom_origin``: (lat_deg, lon_deg, alt_m) of the odometry frame origin; only then is
+    ``nav_msgs/Odometry`` accepted as pose source (without NavSatFix): its frame is taken
+    as the local transverse Mercator (scale 1) at that origin, x east, y north, z up —
+    the ENU tangent plane to millimetres over a few km. ``lidar_noise``: Livox ``tag``
+    noise of this confidence or more is dropped (see :mod:`lidar2xodr.io.bag.lidar`).
+
+    LiDAR messages: ``sensor_msgs/PointCloud2`` and every type whose definition has the Livox
+    CustomMsg fields (livox_ros_driver, livox_ros_driver2, livox_interfaces or another
+    package name), the latter decoded straight from the message bytes.
+
+    The bags are opened in ``__init__`` (so ``topics``, ``selection``, ``start_ns``,
+    ``end_ns`` are available) and closed by ``close()`` / the ``with`` block.
+    """
+
+    def __init__(
+        self,
+        paths: Sequence[Path],
+        *,
+        lidar_topic: str | None = None,
+        fix_topic: str | None = None,
+        imu_topic: str | None = None,
+        odom_topic: str | None = None,
+        objects_topic: str | None = None,
+        calib: Path | None = None,
+        require_lidar: bool = True,
+        require_pose: bool = True,
+        odom_origin: tuple[float, float, float] | None = None,
+        lidar_noise: NoiseLevel = "off",
+    ) -> None:
+        self.paths = tuple(Path(p) for p in paths)
+        self.name = ", ".join(str(p) for p in self.paths) or "<no bag>"
+        self.calib = calib
+        self.odom_origin = odom_origin
+        self.lidar_noise: NoiseLevel = lidar_noise
+        self._warned_time = False
+        #: the NavSatFix frame_id and base_link <- it, set by read_trajectory (None: no arm)
+        self.gnss_frame: str | None = None
+        self.lever_arm: Transform | None = None
+        self._reader: AnyReader | None = open_any_reader(self.paths, self.name)
+        try:
+            self._setup(
+                {
+                    "lidar": lidar_topic,
+                    "fix": fix_topic,
+                    "imu": imu_topic,
+                    "odometry": odom_topic,
+                    "objects": objects_topic,
+                },
+                require_lidar=require_lidar,
+                require_pose=require_pose,
+            )
+        except BaseException:
+            self.close()
+            raise
+
+    def _setup(
+        self, overrides: dict[str, str | None], *, require_lidar: bool, require_pose: bool
+    ) -> None:
+        reader = self._reader
+        assert reader is not None
+        self.start_ns = int(reader.start_time) if reader.message_count else 0
+        self.end_ns = int(reader.end_time) if reader.message_count else 0
+        duration_s = max(self.end_ns - self.start_ns, 1) / 1e9
+        self.topics = tuple(
+            TopicInfo(
+                name, info.msgtype or "", int(info.msgcount), rate_hz(info.msgcount, duration_s)
+            )
+            for name, info in sorted(reader.topics.items())
+        )
+        fielddefs = reader.typestore.fielddefs
+        #: message types read as Livox CustomMsg: by name, or by their definition's fields
+        self.custom_types = frozenset(
+            t.msgtype
+            for t in self.topics
+            if t.msgtype in CUSTOM_MSGS or is_custom_msg(fielddefs, t.msgtype)
+        )
+        #: role -> the topic chosen for it, why, and why the others were not
+        self.choices = {role: self._pick(role, overrides[role]) for role in ROLE_TYPES}
+        self.selection = TopicSelection(**{r: c.topic for r, c in self.choices.items()})
+        if require_lidar and self.selection.lidar is None:
+            kinds = "sensor_msgs/PointCloud2 or Livox CustomMsg"
+            msg = f"{self.name}: no LiDAR topic ({kinds}); {self._listing()}"
+            raise BagError(msg)
+        if require_pose:
+            self.pose_source()
+
+    def _listing(self) -> str:
+        return listing(self.topics)
+
+    def _pick(self, role: str, override: str | None) -> RoleChoice:
+        types = ROLE_TYPES[role]
+        if role == "lidar":
+            types = (POINTCLOUD2, *sorted(self.custom_types))
+        invalid: dict[str, str] = {}
+        if role == "imu" and override is None:  # orientation only from topics that carry it
+            for t in self.topics:
+                if t.msgtype in types and t.count:
+                    problem = orientation_problem(self._messages(t.name))
+                    if problem is not None:
+                        invalid[t.name] = problem
+        choice = pick_topic(
+            self.topics,
+            role,
+            override,
+            types=types,
+            where=self.name,
+            invalid=invalid,
+            by_rate=role == "imu",
+        )
+        if role == "imu" and choice.topic is None and invalid:
+            log.warning(
+                "%s: no IMU topic with orientation (%s); heading from the GNSS track",
+                self.name,
+                ", ".join(f"{k}: {v}" for k, v in invalid.items()),
+            )
+        return choice
+
+    def pose_source(self) -> str:
+        """``"navsatfix+imu"``, ``"navsatfix"`` (heading from the track) or ``"odometry"``."""
+        sel = self.selection
+        if sel.fix is not None:
+            return "navsatfix+imu" if sel.imu is not None else "navsatfix"
+        if sel.odometry is not None and self.odom_origin is not None:
+            return "odometry"
+        if sel.odometry is not None:
+            msg = (
+                f"{self.name}: no GNSS (sensor_msgs/NavSatFix) topic; odometry {sel.odometry} "
+                "is in a map frame of unknown geodetic origin, give it with "
+                "--odom-origin LAT,LON,ALT"
+            )
+            raise BagError(msg)
+        msg = f"{self.name}: no GNSS (sensor_msgs/NavSatFix) or odometry topic; {self._listing()}"
+        raise BagError(msg)
+
+    # ------------------------------------------------------------------ context manager
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Close the bags (idempotent)."""
+        reader, self._reader = self._reader, None
+        if reader is not None:
+            with contextlib.suppress(*ROSBAGS_ERRORS):
+                reader.close()
+
+    # ------------------------------------------------------------------ streaming
+    def _messages(
+        self, topic: str, start_ns: int | None = None, end_ns: int | None = None
+    ) -> Iterator[tuple[str, int, Any]]:
+        """(msgtype, bag time ns, message) of ``topic`` in time order; errors as BagError."""
+        if self._reader is None:
+            msg = f"{self.name}: reader is closed"
+            raise BagError(msg)
+        reader = self._reader
+        conns = [c for c in reader.connections if c.topic == topic]
+        if not conns:
+            return
+        try:
+            for conn, time_ns, raw in reader.messages(
+                connections=conns, start=start_ns, stop=end_ns
+            ):
+                yield conn.msgtype, int(time_ns), reader.deserialize(raw, conn.msgtype)
+        except BagError:
+            raise
+        except ROSBAGS_ERRORS as err:
+            msg = f"{self.name}: cannot read {topic}: {err}"
+            raise BagError(msg) from err
+
+    def _raw_messages(
+        self, topic: str, start_ns: int | None = None, end_ns: int | None = None
+    ) -> Iterator[tuple[str, int, bytes]]:
+        """(msgtype, bag time ns, serialised bytes) of ``topic`` in time order."""
+        if self._reader is None:
+            msg = f"{self.name}: reader is closed"
+            raise BagError(msg)
+        reader = self._reader
+        conns = [c for c in reader.connections if c.topic == topic]
+        try:
+            for conn, time_ns, raw in reader.messages(
+                connections=conns, start=start_ns, stop=end_ns
+            ):
+                yield conn.msgtype, int(time_ns), raw
+        except ROSBAGS_ERRORS as err:
+            msg = f"{self.name}: cannot read {topic}: {err}"
+            raise BagError(msg) from err
+
+    def _lidar_messages(
+        self, start_ns: int | None = None, end_ns: int | None = None
+    ) -> Iterator[tuple[int, str, Points]]:
+        """(header stamp ns, frame_id, points) of the LiDAR topic in time order."""
+        topic = self.selection.lidar
+        if topic is None:
+            msg = f"{self.name}: no LiDAR topic; {self._listing()}"
+            raise BagError(msg)
+        where = f"{self.name} {topic}"
+        ros1 = self._reader is not None and not self._reader.is2
+        info = next(t for t in self.topics if t.name == topic)
+        nominal_ns = round(1e9 / info.rate_hz) if info.rate_hz > 0 else 0
+        period_ns = nominal_ns
+        pending: Any = None  # a PointCloud2 waits for the next stamp: its frame period
+        for msgtype, _, raw in self._raw_messages(topic, start_ns, end_ns):
+            if msgtype in self.custom_types:
+                frame = decode_custom_msg(raw, ros1=ros1, where=where, noise=self.lidar_noise)
+                yield frame.stamp_ns, frame.frame_id, frame.points
+                continue
+            msg = self._deserialize(raw, msgtype, topic)
+            if pending is not None:
+                step_ns = stamp_ns(msg.header.stamp) - stamp_ns(pending.header.stamp)
+                if 0 < step_ns <= 2 * nominal_ns or (step_ns > 0 and not nominal_ns):
+                    period_ns = step_ns  # else a gap in the recording: the last period holds
+                yield self._pointcloud2(pending, period_ns, where=where)
+            pending = msg
+        if pending is not None:
+            yield self._pointcloud2(pending, period_ns, where=where)
+
+    def _pointcloud2(self, msg: Any, period_ns: int, *, where: str) -> tuple[int, str, Points]:
+        points = decode_pointcloud2(msg, where=where, noise=self.lidar_noise, period_ns=period_ns)
+        if not points.has_point_time and not self._warned_time:
+            self._warned_time = True
+            log.warning(
+                "%s: PointCloud2 without per-point time; point times estimated from the "
+                "point order over the frame period (%.1f ms)",
+                where,
+                period_ns / 1e6,
+            )
+        return stamp_ns(msg.header.stamp), str(msg.header.frame_id), points
+
+    def _deserialize(self, raw: bytes, msgtype: str, topic: str) -> Any:
+        assert self._reader is not None
+        try:
+            return self._reader.deserialize(raw, msgtype)
+        except ROSBAGS_ERRORS as err:
+            msg = f"{self.name}: cannot read {topic}: {err}"
+            raise BagError(msg) from err
+
+    def iter_lidar_frames(
+        self, start_ns: int | None = None, end_ns: int | None = None
+    ) -> Iterator[LidarFrame]:
+        """LiDAR frames in time order (bag time in [start_ns, end_ns)), one message at a time."""
+        where = f"{self.name} {self.selection.lidar}"
+        for stamp, frame_id, points in self._lidar_messages(start_ns, end_ns):
+            if points.dropped_nonfinite or points.dropped_noise:
+                log.debug(
+                    "%s: dropped %d non-finite and %d Livox noise points",
+                    where,
+                    points.dropped_nonfinite,
+                    points.dropped_noise,
+                )
+            yield LidarFrame(
+                stamp,
+                points.xyz,
+                points.intensity,
+                points.time_ns,
+                frame_id,
+                points.has_point_time,
+                points.dropped_nonfinite,
+                points.dropped_noise,
+            )
+
+    def lidar_frame_id(self) -> str:
+        """``header.frame_id`` of the first LiDAR message."""
+        topic = self.selection.lidar
+        if topic is None:
+            msg = f"{self.name}: no LiDAR topic; {self._listing()}"
+            raise BagError(msg)
+        for _, frame_id, _ in self._lidar_messages():
+            return frame_id
+        msg = f"{self.name}: LiDAR topic {topic} has no messages"
+        raise BagError(msg)
+
+    def lidar_fields(self) -> tuple[str, ...]:
+        """Point field names of the first LiDAR message (PointCloud2 fields or CustomPoint)."""
+        topic = self.selection.lidar
+        if topic is None:
+            return ()
+        for msgtype, _, raw in self._raw_messages(topic):
+            if msgtype in self.custom_types:
+                return CUSTOM_POINT_NAMES
+            return tuple(str(f.name) for f in self._deserialize(raw, msgtype, topic).fields)
+        return ()
+
+    # ------------------------------------------------------------------ poses
+    def read_trajectory(self) -> Trajectory:
+        """GNSS/INS poses of base_link, sorted by time (header stamps).
+
+        NavSatFix gives position (fixes with status NO_FIX or non-finite values are dropped),
+        the IMU orientation (ENU, REP-103) is slerped to the fix times (held at the ends);
+        without an IMU the heading follows the GNSS track. ``position_sigma_m`` is the mean of
+        the east and north standard deviations of the covariance (NaN if unknown). Odometry
+        (with ``odom_origin``) is converted as described in the class docstring.
+        """
+        source = self.pose_source()
+        if source == "odometry":
+            return self._odometry_trajectory()
+        return self._fix_trajectory(with_imu=source == "navsatfix+imu")
+
+    def _fix_trajectory(self, *, with_imu: bool) -> Trajectory:
+        fix = self.selection.fix
+        assert fix is not None
+        time_ns, lat, lon, alt, sigma_m, frame_id = read_fixes(
+            self._messages(fix), where=f"{self.name}: GNSS topic {fix}"
+        )
+        orientation = self._imu_orientation(time_ns) if with_imu else track_orientation(lat, lon)
+        source = "navsatfix+imu" if with_imu else "navsatfix"
+        lever = self.gnss_lever_arm(frame_id)
+        self.gnss_frame, self.lever_arm = frame_id, lever
+        if lever is not None:
+            lat, lon, alt = antenna_to_base(lat, lon, alt, orientation, lever.translation_m)
+            frame_id = BASE_FRAME
+        return Trajectory(time_ns, lat, lon, alt, orientation, sigma_m, frame_id, source)
+
+    def gnss_lever_arm(self, frame_id: str) -> Transform | None:
+        """base_link <- GNSS ``frame_id`` through ``/tf_static`` (its translation is where the
+        antenna sits in base_link); None for base_link or an empty frame, and, with a
+        warning, for a frame the static tree does not connect to base_link."""
+        frame_id = frame_id.lstrip("/")
+        if frame_id in ("", BASE_FRAME):
+            return None
+        edges = self._static_transforms()
+        found = chain(edges, BASE_FRAME, frame_id)
+        if found is None:
+            log.warning(
+                "%s: GNSS frame %s has no transform to %s on /tf_static; its positions are "
+                "taken as %s's (no lever arm)",
+                self.name,
+                frame_id,
+                BASE_FRAME,
+                BASE_FRAME,
+            )
+            return None
+        log.info(
+            "%s: GNSS antenna %s at %s m in %s: positions moved to %s",
+            self.name,
+            frame_id,
+            np.round(found.translation_m, 3).tolist(),
+            BASE_FRAME,
+            BASE_FRAME,
+        )
+        return found
+
+    def _imu_orientation(self, at_ns: IntArray) -> FloatArray:
+        imu = self.selection.imu
+        assert imu is not None
+        return imu_orientation(self._messages(imu), at_ns, where=f"{self.name}: IMU topic {imu}")
+
+    def _odometry_trajectory(self) -> Trajectory:
+        odom = self.selection.odometry
+        assert odom is not None and self.odom_origin is not None
+        return odometry_trajectory(
+            self._messages(odom), self.odom_origin, where=f"{self.name}: odometry topic {odom}"
+        )
+
+    # ------------------------------------------------------------------ extrinsic
+    def extrinsic(self) -> Transform:
+        """base_link <- LiDAR frame: the ``--calib`` YAML if given, else ``/tf_static``.
+
+        Static transforms are chained through intermediate frames (e.g. base_link -> roof ->
+        livox_frame), also across branches of the tf tree via their common ancestor.
+        """
+        lidar_frame = self.lidar_frame_id()
+        if self.calib is not None:
+            calib = read_calib(self.calib)
+            if calib.child != lidar_frame:
+                log.warning(
+                    "%s: calibration child %s differs from LiDAR frame %s",
+                    self.calib,
+                    calib.child,
+                    lidar_frame,
+                )
+            return calib
+        if lidar_frame == BASE_FRAME:
+            return Transform.identity()
+        edges = self._static_transforms()
+        found = chain(edges, BASE_FRAME, lidar_frame)
+        if found is None:
+            known = ", ".join(f"{t.parent}->{t.child}" for t in edges.values()) or "none"
+            msg = (
+                f"{self.name}: no transform {BASE_FRAME} <- {lidar_frame} on /tf_static "
+                f"(static transforms: {known}) and no --calib file given"
+            )
+            raise BagError(msg)
+        return found
+
+    def _static_transforms(self) -> dict[str, Transform]:
+        """child frame -> Transform(parent <- child) from every tf_static message."""
+        tf_topics = [t.name for t in self.topics if t.msgtype == TFMESSAGE and "static" in t.name]
+        edges: dict[str, Transform] = {}
+        for topic in tf_topics:
+            edges.update(static_edges(self._messages(topic)))
+        return edges
+
+    # ------------------------------------------------------------------ objects
+    def iter_objects(self) -> Iterator[tuple[int, list[DetectedObject]]]:
+        """(header time ns, objects in the message frame) of ``vision_msgs/Detection3DArray``.
+
+        Yaw from the box orientation, size = (length, width, height), class from the first
+        hypothesis; the message has no velocity, so ``velocity_mps`` is NaN.
+        """
+        topic = self.selection.objects
+        if topic is None:
+            return
+        for _, bag_ns, msg in self._messages(topic):
+            time_ns = stamp_ns(msg.header.stamp) or bag_ns
+            yield time_ns, [detected_object(time_ns, det) for det in msg.detections]
+
+
+def open_any_reader(paths: tuple[Path, ...], name: str) -> AnyReader:
+    """Open the bags; every failure becomes ``BagError("<path>: ...")``."""
+    if not paths:
+        msg = "no bag given"
+        raise BagError(msg)
+    for path in paths:
+        if not path.exists():
+            msg = f"{path}: no such file or folder"
+            raise BagError(msg)
+    ros1 = [p.suffix == ".bag" for p in paths]
+    if any(ros1) and not all(ros1):
+        msg = f"{name}: cannot mix ROS 1 .bag files and ROS 2 bags"
+        raise BagError(msg)
+    if not ros1[0] and len(paths) > 1:
+        msg = f"{name}: give one ROS 2 bag folder at a time"
+        raise BagError(msg)
+    path = paths[0]
+    if not ros1[0] and path.is_file():
+        msg = f"{path}: not a bag (give a ROS 2 bag folder with metadata.yaml or a ROS 1 .bag file)"
+        raise BagError(msg)
+    if path.is_dir() and not (path / "metadata.yaml").exists():
+        msg = f"{path}: not a bag (ROS 2 bag folder without metadata.yaml)"
+        raise BagError(msg)
+    try:
+        reader = AnyReader(list(paths), default_typestore=make_typestore(ros1=ros1[0]))
+        reader.open()
+    except BagError:
+        raise
+    except ROSBAGS_ERRORS as err:
+        msg = f"{name}: not a readable bag ({_short(err)})"
+        raise BagError(msg) from err
+    return reader
+
+
+def _short(err: BaseException) -> str:
+    text = str(err).strip().splitlines()
+    return text[0] if text else type(err).__name__

@@ -1,0 +1,116 @@
+"""Topics of a drive and the choice of one topic per role (LiDAR, GNSS, IMU, odometry, objects)."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+from lidar2xodr.errors import BagError
+from lidar2xodr.io.bag.typestore import (
+    CUSTOM_MSGS,
+    DETECTIONS,
+    IMU,
+    NAVSATFIX,
+    ODOMETRY,
+    POINTCLOUD2,
+)
+
+log = logging.getLogger(__name__)
+
+ROLE_TYPES: dict[str, tuple[str, ...]] = {
+    "lidar": (POINTCLOUD2, *CUSTOM_MSGS),
+    "fix": (NAVSATFIX,),
+    "imu": (IMU,),
+    "odometry": (ODOMETRY,),
+    "objects": (DETECTIONS,),
+}
+
+
+@dataclass(frozen=True, slots=True)
+class TopicInfo:
+    """One topic of the drive: ``count`` messages, ``rate_hz`` mean over the bag duration."""
+
+    name: str
+    msgtype: str
+    count: int
+    rate_hz: float
+
+
+@dataclass(frozen=True, slots=True)
+class TopicSelection:
+    """The topic used for each role (None: the bag has none)."""
+
+    lidar: str | None
+    fix: str | None
+    imu: str | None
+    odometry: str | None
+    objects: str | None
+
+
+def rate_hz(count: int, duration_s: float) -> float:
+    """Mean message rate of ``count`` messages over ``duration_s``."""
+    return float(max(count - 1, 0) / duration_s) if count > 1 else 0.0
+
+
+def listing(topics: Sequence[TopicInfo]) -> str:
+    """``topics: /a [type], ...`` for error messages."""
+    return "topics: " + (", ".join(f"{t.name} [{t.msgtype}]" for t in topics) or "none")
+
+
+@dataclass(frozen=True, slots=True)
+class RoleChoice:
+    """Why ``topic`` was chosen for a role (None: none fits) and why the others were not."""
+
+    topic: str | None
+    reason: str
+    rejected: tuple[tuple[str, str], ...] = ()
+
+
+def pick_topic(
+    topics: Sequence[TopicInfo],
+    role: str,
+    override: str | None,
+    *,
+    types: tuple[str, ...],
+    where: str,
+    invalid: Mapping[str, str] | None = None,
+    by_rate: bool = False,
+) -> RoleChoice:
+    """The topic of ``role``: ``override`` (must exist, with one of ``types``), else among
+    the topics of ``types`` with messages and not in ``invalid`` (topic -> why unusable) the
+    one with most messages, or with ``by_rate`` the highest rate (then most messages)."""
+    invalid = invalid or {}
+    candidates = [t for t in topics if t.msgtype in types]
+    if override is not None:
+        info = next((t for t in topics if t.name == override), None)
+        if info is None:
+            msg = f"{where}: topic {override} not found; {listing(topics)}"
+            raise BagError(msg)
+        if info.msgtype not in types:
+            expected = " or ".join(types)
+            msg = f"{where}: topic {override} has type {info.msgtype}, expected {expected}"
+            raise BagError(msg)
+        others = tuple((t.name, "not the given topic") for t in candidates if t.name != override)
+        return RoleChoice(override, "given on the command line", others)
+    rejected = [(t.name, "no messages") for t in candidates if t.count == 0]
+    rejected += [(t.name, invalid[t.name]) for t in candidates if t.count and t.name in invalid]
+    usable = [t for t in candidates if t.count > 0 and t.name not in invalid]
+    if not usable:
+        return RoleChoice(None, "no usable topic" if candidates else "no topic", tuple(rejected))
+
+    def key(t: TopicInfo) -> tuple[float, int, str]:
+        return ((t.rate_hz if by_rate else 0.0), t.count, t.name)
+
+    best = max(usable, key=key)
+    criterion = "highest rate" if by_rate else "most messages"
+    for t in sorted(usable, key=key, reverse=True)[1:]:
+        lower = f"lower rate ({t.rate_hz:.1f} Hz)" if by_rate else f"fewer messages ({t.count})"
+        rejected.append((t.name, lower))
+    if rejected:
+        log.info("%s: %s topic %s (%s); not %s", where, role, best.name, criterion, rejected)
+    detail = f"{best.rate_hz:.1f} Hz" if by_rate else str(best.count)
+    reason = f"{criterion} ({detail})"
+    if by_rate and invalid:
+        reason = f"valid, {reason}"
+    return RoleChoice(best.name, reason, tuple(rejected))
