@@ -436,9 +436,12 @@ _Candidate = tuple[float, int, tuple[int | None, ...]]
 
 
 def _moved(candidate: _Candidate, best: _Candidate, k: int) -> bool:
-    """Whether ``candidate`` is ``best`` with every border index moved by ``k``."""
+    """Whether ``candidate`` is ``best`` with its border grid moved by ``k`` lanes: every
+    group ``best`` places is moved by ``k`` or, pushed off the road, left unmatched, at
+    least one is moved (groups ``best`` left out may now fit a border)."""
     pairs = [(a, b) for a, b in zip(candidate[2], best[2], strict=True) if b is not None]
-    return candidate[1] == best[1] and bool(pairs) and all(a == b + k for a, b in pairs)
+    moved = [a is not None for a, _ in pairs]
+    return candidate[1] == best[1] and any(moved) and all(a is None or a == b + k for a, b in pairs)
 
 
 def _shift_cost(candidates: Sequence[_Candidate], base: _Candidate, k: int) -> float | None:
