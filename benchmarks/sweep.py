@@ -46,7 +46,7 @@ def drive_plan(index: int, master_seed: int) -> Scenario:
     road = base.road
     if name == "worn_busy":
         road = replace(road, lanes=int(rng.integers(3, 5)))
-    lanes = road.lanes
+    lanes = road.lanes - (1 if name == "ramps" else 0)  # its lane drop takes the right lane
     start = int(rng.integers(1, lanes + 1))
     changes = []
     lane = start

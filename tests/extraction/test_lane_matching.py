@@ -95,3 +95,22 @@ def test_neighbour_votes_follow_the_continued_border() -> None:
         vote_share=PARAMS.neighbour_vote_share,
     )
     assert votes == [1, None]
+
+
+def test_shift_costs_and_a_shift_imposed_by_the_chain() -> None:
+    """Two dashed separators on a 3-lane road: they fit borders (1, 2) best, (2, 3) at a
+    cost (the shift the chain may impose)."""
+    groups = [_group(1.9, "dashed", False), _group(-1.85, "dashed", False)]
+    best = _assign(groups)
+    assert best.borders == (1, 2)
+    costs = dict(zip((-2, -1, 1, 2), best.shift_costs, strict=True))
+    assert costs[1] is not None and costs[1] >= 0
+    moved = assign_borders(
+        groups=groups, lanes=3, max_lanes=5, lane_width_m=3.75, shoulder_m=2.5,
+        ground_extent_m=None, votes=[None, None], max_misfit_m=0.8, margin=1.0,
+        ground_margin_m=PARAMS.ground_extent_margin_m, scores=SCORES, shift=1,
+    )  # fmt: skip
+    assert moved.borders == (2, 3)
+    assert not moved.ambiguous
+    back = dict(zip((-2, -1, 1, 2), moved.shift_costs, strict=True))
+    assert back[-1] is not None and back[-1] <= 0  # moving back gains what the shift cost
