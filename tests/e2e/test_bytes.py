@@ -14,6 +14,8 @@ import json
 import os
 import subprocess
 import sys
+import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -95,6 +97,76 @@ def test_same_map_whatever_the_executor_the_workers_and_the_hash_seed(tmp_path: 
         for k, (name, (options, hash_seed)) in enumerate(runs.items())
     }
     assert len(set(hashes.values())) == 1, hashes
+
+
+@pytest.fixture
+def dask_cluster(tmp_path: Path) -> Iterator[str]:
+    """A ``dask scheduler`` and two ``dask worker`` processes on localhost (issue 18 item 5):
+    the address of the scheduler."""
+    bin_dir = Path(sys.executable).parent
+    scheduler_file = tmp_path / "scheduler.json"
+    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
+    procs = [
+        subprocess.Popen(
+            [
+                str(bin_dir / "dask"),
+                "scheduler",
+                "--host",
+                "127.0.0.1",
+                "--port",
+                "0",
+                "--no-dashboard",
+                "--scheduler-file",
+                str(scheduler_file),
+            ],
+            **quiet,
+        )
+    ]
+    try:
+        deadline = time.monotonic() + 60
+        while not scheduler_file.exists() and time.monotonic() < deadline:
+            time.sleep(0.2)
+        address = json.loads(scheduler_file.read_text())["address"]
+        procs += [
+            subprocess.Popen(
+                [
+                    str(bin_dir / "dask"),
+                    "worker",
+                    address,
+                    "--nthreads",
+                    "1",
+                    "--no-dashboard",
+                    "--host",
+                    "127.0.0.1",
+                ],
+                **quiet,
+            )
+            for _ in range(2)
+        ]
+        from distributed import Client
+
+        with Client(address, timeout=60) as client:
+            client.wait_for_workers(2, timeout=60)
+        yield str(address)
+    finally:
+        for proc in procs:
+            proc.terminate()
+        for proc in procs:
+            proc.wait(timeout=30)
+
+
+@pytest.mark.slow
+def test_a_dask_scheduler_with_two_workers_gives_the_in_process_map(
+    tmp_path: Path, dask_cluster: str
+) -> None:
+    """``--scheduler`` against a real scheduler and worker processes: the same bytes."""
+    sim = tmp_path / "sim"
+    simulate("worn_busy", sim, length_km=0.5, seed=21)
+    config = tmp_path / "all_ambiguous.toml"
+    config.write_text(ALL_AMBIGUOUS, encoding="utf-8")
+    inline = _cli_build(sim, tmp_path / "inline.xodr", config, ["--jobs", "1"], "5")
+    remote = _cli_build(sim, tmp_path / "remote.xodr", config, ["--scheduler", dask_cluster], "6")
+    assert remote == inline
 
 
 if __name__ == "__main__":  # re-record: python -m tests.e2e.test_bytes DIR
