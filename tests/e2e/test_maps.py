@@ -28,6 +28,7 @@ def test_map_is_valid_linked_and_continuous(built: Built, name: str) -> None:
     doc = read_opendrive(drive.xodr)
     assert check_links(doc) == []
     assert check_continuity(doc) == []
+    assert drive.stats.drivability_problems == 0  # no car would jump anywhere in the map
     try:
         issues = run_asam_qc(drive.xodr)
     except QcError as err:

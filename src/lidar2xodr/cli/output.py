@@ -154,6 +154,7 @@ def echo_run_summary(stats: Any) -> None:
             *((f"  {stage} (s)", t) for stage, t in stats.stage_time_s.items()),
             ("real-time factor", f"{stats.real_time_factor:.3f}"),
             ("peak memory (MB)", stats.peak_memory_mb),
+            ("drivability problems", stats.drivability_problems),
         ],
         ("run", "value"),
     )

@@ -195,13 +195,16 @@ def build(
         )
     times["extract"], clock = time.perf_counter() - clock, time.perf_counter()
     report = export_workspace(store, out)
+    problems = stages.drivability_problems(out, config=store.config)
+    for problem in problems[:5]:
+        log.warning("%s: not drivable: %s", out, problem)
     times["export"], clock = time.perf_counter() - clock, time.perf_counter()
     if scenario is not None:
         write_drive_scenario(
             bags, out, scenario, objects_topic=objects_topic, min_track_s=min_track_s
         )
         times["scenario"] = time.perf_counter() - clock
-    stats = run_stats(store, report, times)
+    stats = run_stats(store, report, times, drivability_problems=len(problems))
     write_run_stats(store.path / "run_stats.json", stats)
     return stats
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 import logging
 from collections import Counter
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 
 from lidar2xodr.config import Config, Profile, profile_for_country
 from lidar2xodr.export import ExportReport, export_map
@@ -53,6 +54,22 @@ def with_country_profile(config: Config, network: OsmNetwork) -> Config:
         return config
     log.info("profile %s (OSM country %s)", profile.name, country)
     return config.model_copy(update={"profile": profile})
+
+
+def drivability_problems(xodr: Path, *, config: Config) -> list[str]:
+    """The places a simulator's car would jump in the written map (a lane sample more than
+    the jump factor x the step from the previous one, or a broken link): a map with a loop
+    or a lane-wide step at a joint shows here (:mod:`lidar2xodr.evaluation.drivability`)."""
+    from lidar2xodr.evaluation.drivability import check_drivability
+    from lidar2xodr.io.opendrive import read_opendrive
+
+    params = config.evaluation
+    found = check_drivability(
+        read_opendrive(xodr),
+        step_m=params.drivability_step_m,
+        jump_factor=params.drivability_jump_factor,
+    )
+    return [problem.message() for problem in found.problems]
 
 
 def match_poses(

@@ -33,6 +33,8 @@ class RunStats:
     failed_reasons: Mapping[str, str]
     flagged_reasons: Mapping[str, tuple[str, ...]]
     profile: str = ""
+    #: places a simulated car would jump in the map (evaluation.drivability); 0 is the goal
+    drivability_problems: int = 0
 
     @property
     def success_rate(self) -> float:
@@ -54,7 +56,13 @@ class RunStats:
         return data
 
 
-def run_stats(workspace: Workspace, report: ExportReport, times: Mapping[str, float]) -> RunStats:
+def run_stats(
+    workspace: Workspace,
+    report: ExportReport,
+    times: Mapping[str, float],
+    *,
+    drivability_problems: int = 0,
+) -> RunStats:
     """The run's figures from the manifest, the export report and the stage times."""
     manifest = workspace.manifest()
     counts = dict.fromkeys(SegmentStatus, 0)
@@ -89,6 +97,7 @@ def run_stats(workspace: Workspace, report: ExportReport, times: Mapping[str, fl
             if r.status is SegmentStatus.FLAGGED
         },
         profile=workspace.config.profile.name,
+        drivability_problems=drivability_problems,
     )
 
 
