@@ -13,16 +13,16 @@ import numpy as np
 import pytest
 
 from lidar2xodr.config import Config, load_config
-from lidar2xodr.errors import InputError, SegmentError, WorkspaceError
+from lidar2xodr.errors import ExportError, InputError, SegmentError, WorkspaceError
 from lidar2xodr.model import SegmentResult, SegmentStatus, Trajectory
-from lidar2xodr.pipeline import _reconcile, segment_drive
+from lidar2xodr.pipeline import _reconcile, export_workspace, segment_drive
 from lidar2xodr.pipeline.executor import SegmentOutcome, make_executor, run_segments
 from lidar2xodr.pipeline.tasks import extract_task
 from lidar2xodr.reconcile import neighbours_of, off_by_lane
 from lidar2xodr.segmentation.reduce import height_mask
 from lidar2xodr.segmentation.workspace import Workspace
 from tests.segmentation import synthetic
-from tests.segmentation.tasks import mixed_task, ok_task
+from tests.segmentation.tasks import first_only_task, mixed_task, ok_task
 
 EXIT_PATH = [(0.05, 0.0), (600.0, 0.0), (800.0, -30.0), (1000.0, -80.0)]
 
@@ -185,6 +185,26 @@ def test_failures_are_recorded_and_the_run_goes_on(built: Path, tmp_path: Path) 
     assert len(run_segments(ws, ok_task, ["w1-e0-f"], jobs=1, force=True)) == 1
     with pytest.raises(WorkspaceError, match="unknown segments: nope"):
         run_segments(ws, ok_task, ["nope"], jobs=1)
+
+
+def test_a_map_of_too_little_of_the_drive_is_not_written(built: Path, tmp_path: Path) -> None:
+    ws = copy_of(built, tmp_path)
+    run_segments(ws, first_only_task, jobs=1)
+    failed = len(ws.manifest()) - 1
+    out = tmp_path / "map.xodr"
+    message = (
+        rf"^{re.escape(str(out))}: not written, the map would hold \d+ % of the driven "
+        r"length \(least export.min_converted_share 50 %\): \d+ of \d+ m converted; no "
+        rf"marking cluster at 25 % or 20 % on {failed} of {failed + 1} segments; "
+        r"--allow-partial writes it$"
+    )
+    with pytest.raises(ExportError, match=message):
+        export_workspace(ws, out)
+    assert not out.exists()
+    report = export_workspace(ws, out, allow_partial=True)
+    assert report.roads > 0
+    assert 0 < report.converted_length_m < report.driven_length_m / 2
+    assert out.is_file()
 
 
 class Killed(BaseException):

@@ -250,6 +250,7 @@ class ExportConfig(_Frozen):
     end_heading_points: int = 5  # beyond the paper: III-H points of a reference line end heading
     bounds_step_m: float = 1.0  # beyond the paper: III-H road sample step of the header bounds
     ramp_open_width_m: float = 0.01  # beyond the paper: III-H narrower lanes at a ramp: faded out
+    min_converted_share: float = 0.5  # beyond the paper: less of the drive converted: map unwritten
 
 
 class EvaluationConfig(_Frozen):

@@ -35,5 +35,9 @@ class WorkspaceError(Lidar2XodrError):
     """A workspace folder is missing, incomplete or inconsistent."""
 
 
+class ExportError(Lidar2XodrError):
+    """The map is not written: it would hold no road, or too little of the drive."""
+
+
 class SegmentError(Lidar2XodrError):
     """One segment cannot be processed; the message is the reason stored in the manifest."""

@@ -35,3 +35,10 @@ def mixed_task(workspace_path: str, segment_id: str) -> SegmentOutcome:
     if segment_id.startswith("w1-e1"):
         raise ZeroDivisionError("division by zero")
     return ok_task(workspace_path, segment_id)
+
+
+def first_only_task(workspace_path: str, segment_id: str) -> SegmentOutcome:
+    """ok_task on the first segment of the drive; every other one has no markings."""
+    if segment_id != "w1-e0-f":
+        raise SegmentError(f"{segment_id}: no marking cluster at 25 % or 20 %")
+    return ok_task(workspace_path, segment_id)

@@ -90,6 +90,12 @@ _bag_options = _options(
     _pose_topic_options,
     click.option("--calib", type=existing_path, help="Extrinsic YAML (io/calib.py)."),
 )
+#: --allow-partial: write a map that holds little or none of the drive (build, export).
+_allow_partial_option = click.option(
+    "--allow-partial",
+    is_flag=True,
+    help="Write the map even with no road or less than export.min_converted_share converted.",
+)
 #: The configuration of a run.
 _config_options = _options(
     click.option(
@@ -308,6 +314,7 @@ def segment_plot_cmd(workspace: Path, segment_id: str, out: Path) -> None:
 @click.option("--objects-topic", help="Object list topic for --scenario (default: auto).")
 @click.option("--min-track-s", default=2.0, show_default=True, help="Shortest track kept.")
 @click.option("--force", is_flag=True, help="Redo finished segments.")
+@_allow_partial_option
 @click.option("--json", "as_json", is_flag=True, help="Print the run statistics as JSON.")
 def build_cmd(
     *,
@@ -328,6 +335,7 @@ def build_cmd(
     objects_topic: str | None,
     min_track_s: float,
     force: bool,
+    allow_partial: bool,
     as_json: bool,
 ) -> None:
     """Build the OpenDRIVE map of a drive: segment, extract, export (paper Fig. 2)."""
@@ -353,6 +361,7 @@ def build_cmd(
             objects_topic=objects_topic,
             min_track_s=min_track_s,
             force=force,
+            allow_partial=allow_partial,
             progress=progress,
         )
     if as_json:
@@ -367,12 +376,15 @@ def build_cmd(
 @click.argument("workspace", type=existing_path)
 @click.option("--out", required=True, type=out_path, help="OpenDRIVE file to write.")
 @click.option("--accuracy-m", type=float, help="Measured accuracy for the header's dataQuality.")
-def export_cmd(workspace: Path, out: Path, accuracy_m: float | None) -> None:
+@_allow_partial_option
+def export_cmd(workspace: Path, out: Path, accuracy_m: float | None, allow_partial: bool) -> None:
     """Re-export the map from a workspace without reprocessing (after manual correction)."""
     from lidar2xodr.pipeline import export_workspace
     from lidar2xodr.segmentation.workspace import Workspace
 
-    report = export_workspace(Workspace.open(workspace), out, accuracy_m=accuracy_m)
+    report = export_workspace(
+        Workspace.open(workspace), out, accuracy_m=accuracy_m, allow_partial=allow_partial
+    )
     click.echo(
         f"wrote {out}: {report.roads} roads, {report.junctions} junctions, "
         f"{report.converted_length_m:.0f} of {report.driven_length_m:.0f} m converted"
@@ -537,7 +549,7 @@ def report_cmd(workspace: Path, out: Path, reference: Path | None, xodr: Path | 
     with tempfile.TemporaryDirectory(prefix="lidar2xodr-report-") as tmp:
         if reference is not None and xodr is None:
             xodr = Path(tmp) / "map.xodr"
-            export_workspace(store, xodr)
+            export_workspace(store, xodr, allow_partial=True)
         report(store, out, reference=reference, xodr=xodr)
     click.echo(f"wrote {out}")
 

@@ -16,12 +16,13 @@ from __future__ import annotations
 
 import logging
 import time
+from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import replace
 from pathlib import Path
 
 from lidar2xodr.config import Config
-from lidar2xodr.errors import InputError, WorkspaceError
+from lidar2xodr.errors import ExportError, InputError, WorkspaceError
 from lidar2xodr.export import ExportReport
 from lidar2xodr.geo import trajectory_to_map
 from lidar2xodr.model import SegmentStatus
@@ -149,11 +150,12 @@ def build(
     objects_topic: str | None = None,
     min_track_s: float = 2.0,
     force: bool = False,
+    allow_partial: bool = False,
     progress: Progress | None = None,
 ) -> RunStats:
     """The main job, Fig. 2 of the paper: segment -> extract every segment -> reconcile ->
     export. Run statistics go to ``run_stats.json`` in the workspace. ``profile_from_osm``:
-    see :func:`segment_drive`."""
+    see :func:`segment_drive`; ``allow_partial``: see :func:`export_workspace`."""
     times: dict[str, float] = {}
     clock = time.perf_counter()
     store = segment_drive(
@@ -194,7 +196,7 @@ def build(
             progress=progress,
         )
     times["extract"], clock = time.perf_counter() - clock, time.perf_counter()
-    report = export_workspace(store, out)
+    report = export_workspace(store, out, allow_partial=allow_partial)
     times["export"], clock = time.perf_counter() - clock, time.perf_counter()
     if scenario is not None:
         write_drive_scenario(
@@ -219,13 +221,20 @@ def _reconcile(workspace: Workspace) -> list[str]:
 
 
 def export_workspace(
-    workspace: Workspace, out: Path, *, accuracy_m: float | None = None
+    workspace: Workspace,
+    out: Path,
+    *,
+    accuracy_m: float | None = None,
+    allow_partial: bool = False,
 ) -> ExportReport:
     """Export the map from the results in ``workspace`` (paper III-H); no reprocessing.
 
     Uses every result whose status is done, flagged or manual; failed segments are listed
     in the report for manual work. Segments the export flags (lateral offset to a neighbour)
-    get status flagged with the reason in the manifest.
+    get status flagged with the reason in the manifest. A map without any road, or with
+    less than ``export.min_converted_share`` of the driven length converted, is not
+    written (:class:`~lidar2xodr.errors.ExportError`, the workspace stays as it is for
+    inspection) unless ``allow_partial``.
     """
     from lidar2xodr.io.opendrive import write_opendrive
 
@@ -249,9 +258,40 @@ def export_workspace(
         failed=failed,
         accuracy_m=accuracy_m,
     )
-    write_opendrive(doc, out)
     _record_flags(workspace, report.flagged)
+    if not allow_partial:
+        _check_converted(workspace, report, out)
+    write_opendrive(doc, out)
     return report
+
+
+def _check_converted(workspace: Workspace, report: ExportReport, out: Path) -> None:
+    """Raise when the map would hold no road or too little of the drive (one line: the
+    share, and the most common failure reason with its count)."""
+    share = report.converted_length_m / report.driven_length_m if report.driven_length_m else 0.0
+    least = workspace.config.export.min_converted_share
+    if report.roads and share >= least:
+        return
+    manifest = workspace.manifest()
+    reasons = Counter(
+        _reason_text(segment_id, manifest[segment_id].reason if segment_id in manifest else "")
+        for segment_id in report.failed
+    )
+    what = "no road" if not report.roads else f"{100 * share:.0f} % of the driven length"
+    why = f"{report.converted_length_m:.0f} of {report.driven_length_m:.0f} m converted"
+    if reasons:
+        reason, count = min(reasons.items(), key=lambda item: (-item[1], item[0]))
+        why += f"; {reason} on {count} of {len(manifest)} segments"
+    raise ExportError(
+        f"{out}: not written, the map would hold {what} (least "
+        f"export.min_converted_share {100 * least:.0f} %): {why}; --allow-partial writes it"
+    )
+
+
+def _reason_text(segment_id: str, reason: str) -> str:
+    """A manifest reason without its leading segment id ("w1-e0-f: no LiDAR points")."""
+    text = reason.removeprefix(f"{segment_id}: ").strip()
+    return text or "no result"
 
 
 def _record_flags(workspace: Workspace, flagged: Mapping[str, tuple[str, ...]]) -> None:
