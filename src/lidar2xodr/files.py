@@ -40,9 +40,16 @@ def file_mode() -> int:
 
 @contextmanager
 def atomic_open(path: Path) -> Iterator[BinaryIO]:
-    """A binary handle whose content replaces ``path`` only when the block succeeds."""
+    """A binary handle whose content replaces ``path`` only when the block succeeds.
+
+    An :class:`OSError` of the writing (no permission, disk full, no such folder) names
+    ``path``, not the temporary file (``filename``), whatever the system said.
+    """
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as err:
+        raise _naming(err, path) from err
     try:
         with os.fdopen(fd, "wb") as handle:
             yield handle
@@ -50,9 +57,18 @@ def atomic_open(path: Path) -> Iterator[BinaryIO]:
             os.fchmod(handle.fileno(), file_mode())
             os.fsync(handle.fileno())
         Path(tmp).replace(path)
-    except BaseException:
+    except BaseException as err:
         Path(tmp).unlink(missing_ok=True)
+        if isinstance(err, OSError) and err.filename in (None, tmp):
+            raise _naming(err, path) from err
         raise
+
+
+def _naming(err: OSError, path: Path) -> OSError:
+    """The same error (same errno, so the same subclass) about ``path``."""
+    if err.errno is None:
+        return err
+    return OSError(err.errno, err.strerror, str(path))
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:

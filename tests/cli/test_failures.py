@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import errno
+import os
 from pathlib import Path
 
 import pytest
@@ -60,3 +62,69 @@ def test_build_allow_partial_writes_what_there_is(
     assert result.exit_code == 0, result.output
     assert "success rate by distance          0.0 %" in result.output
     assert read_opendrive(out).roads == ()
+
+
+@pytest.fixture(scope="module")
+def workspace(pointless: tuple[Path, Path], tmp_path_factory: pytest.TempPathFactory) -> Path:
+    bag, osm = pointless
+    root = tmp_path_factory.mktemp("partial")
+    args = ["-q", "build", str(bag), "--osm", str(osm), "--out", str(root / "map.xodr")]
+    result = CliRunner().invoke(
+        main, [*args, "--workspace", str(root / "ws"), "--jobs", "1", "--allow-partial"]
+    )
+    assert result.exit_code == 0, result.output
+    return root / "ws"
+
+
+def _export(workspace: Path, out: Path) -> tuple[int, list[str]]:
+    args = ["export", str(workspace), "--out", str(out), "--allow-partial"]
+    result = CliRunner().invoke(main, args)
+    return result.exit_code, _error_lines(result.output)
+
+
+def test_the_folder_of_an_output_is_created(workspace: Path, tmp_path: Path) -> None:
+    out = tmp_path / "new" / "sub" / "map.xodr"
+    assert _export(workspace, out) == (0, [])
+    assert out.is_file()
+
+
+def test_an_output_folder_that_cannot_be_made_is_one_line(workspace: Path, tmp_path: Path) -> None:
+    (tmp_path / "file.txt").write_text("not a folder")
+    code, lines = _export(workspace, tmp_path / "file.txt" / "map.xodr")
+    assert (code, lines) == (2, [f"lidar2xodr: error: {tmp_path / 'file.txt'}: File exists"])
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")
+def test_a_read_only_folder_is_one_line(workspace: Path, tmp_path: Path) -> None:
+    folder = tmp_path / "ro"
+    folder.mkdir(mode=0o555)
+    code, lines = _export(workspace, folder / "map.xodr")
+    assert (code, lines) == (2, [f"lidar2xodr: error: {folder / 'map.xodr'}: Permission denied"])
+
+
+def test_no_permission_names_the_target_not_the_temporary_file(
+    workspace: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """What a read-only folder does to a user who is not root (mkstemp's own error)."""
+
+    def refused(*, prefix: str, suffix: str, dir: Path) -> tuple[int, str]:
+        raise PermissionError(errno.EACCES, "Permission denied", f"{dir}/{prefix}x{suffix}")
+
+    monkeypatch.setattr("lidar2xodr.files.tempfile.mkstemp", refused)
+    code, lines = _export(workspace, tmp_path / "map.xodr")
+    assert (code, lines) == (2, [f"lidar2xodr: error: {tmp_path / 'map.xodr'}: Permission denied"])
+
+
+def test_a_full_disk_is_one_line_and_leaves_no_file(
+    workspace: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    def full(fd: int) -> None:
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr("lidar2xodr.files.os.fsync", full)
+    code, lines = _export(workspace, tmp_path / "map.xodr")
+    assert (code, lines) == (
+        2,
+        [f"lidar2xodr: error: {tmp_path / 'map.xodr'}: No space left on device"],
+    )
+    assert list(tmp_path.iterdir()) == []

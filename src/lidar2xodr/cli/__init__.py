@@ -1,13 +1,15 @@
 """Command line: parses arguments, calls one library function per command, formats errors.
 
 Heavy imports live inside the commands (fast ``--help``). Only this module maps
-:class:`~lidar2xodr.errors.Lidar2XodrError` to exit code 2 and one line on stderr;
-``--debug`` shows the traceback instead.
+:class:`~lidar2xodr.errors.Lidar2XodrError` and :class:`OSError` (permission denied, disk
+full, ...: the line names the file) to exit code 2 and one line on stderr; ``--debug``
+shows the traceback instead. The folder an output goes into is created (``--out new/x``).
 """
 
 from __future__ import annotations
 
 import logging
+import os
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -30,15 +32,16 @@ log = logging.getLogger("lidar2xodr")
 
 
 class _Group(click.Group):
-    """Turns our errors into one line on stderr and exit code 2."""
+    """Turns our errors and the operating system's into one line on stderr and exit code 2."""
 
     def invoke(self, ctx: click.Context) -> Any:
         try:
             return super().invoke(ctx)
-        except Lidar2XodrError as err:
+        except (Lidar2XodrError, OSError) as err:
             if ctx.obj and ctx.obj.get("debug"):
                 raise
-            click.echo(f"lidar2xodr: error: {err}", err=True)
+            text = str(err) if isinstance(err, Lidar2XodrError) else _os_error_text(err)
+            click.echo(f"lidar2xodr: error: {text}", err=True)
             ctx.exit(EXIT_INPUT)
         except KeyboardInterrupt:
             click.echo("lidar2xodr: interrupted", err=True)
@@ -60,8 +63,23 @@ def main(ctx: click.Context, debug: bool, quiet: bool) -> None:
         logging.getLogger(noisy).setLevel(max(level, logging.WARNING))
 
 
+def _os_error_text(err: OSError) -> str:
+    """``PATH: Permission denied``: the file(s) the error names and the system's reason."""
+    names = [os.fsdecode(n) for n in (err.filename, err.filename2) if n is not None]
+    return ": ".join([*names, err.strerror]) if names and err.strerror else str(err)
+
+
+class _OutPath(click.Path):
+    """A file or folder to write: its parent folder is created (``--out newdir/map.xodr``)."""
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        path = super().convert(value, param, ctx)
+        Path(os.fsdecode(path)).parent.mkdir(parents=True, exist_ok=True)
+        return path
+
+
 existing_path = click.Path(exists=True, path_type=Path)
-out_path = click.Path(dir_okay=True, path_type=Path)
+out_path = _OutPath(dir_okay=True, path_type=Path)
 
 
 #: A click option (or a group of them) applied to a command function.
