@@ -204,6 +204,7 @@ def test_a_map_of_too_little_of_the_drive_is_not_written(built: Path, tmp_path: 
     report = export_workspace(ws, out, allow_partial=True)
     assert report.roads > 0
     assert 0 < report.converted_length_m < report.driven_length_m / 2
+    assert report.bridged_length_m > 0  # the failed segments after the first, from OSM
     assert out.is_file()
 
 

@@ -61,6 +61,7 @@ def test_build_allow_partial_writes_what_there_is(
     result = CliRunner().invoke(main, [*args, "--allow-partial"])
     assert result.exit_code == 0, result.output
     assert "success rate by distance          0.0 %" in result.output
+    assert "length bridged (m)                0.000" in result.output
     assert read_opendrive(out).roads == ()
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +16,7 @@ from lidar2xodr.evaluation.checks import check_continuity, check_links
 from lidar2xodr.export import ExportReport, export_map, plan_fit_settings
 from lidar2xodr.export.fit import fit_plan_view
 from lidar2xodr.geometry import eval_cubics, road_xyz, sample_plan_view
-from lidar2xodr.io.opendrive import opendrive_to_bytes, write_opendrive
+from lidar2xodr.io.opendrive import opendrive_to_bytes, read_opendrive, write_opendrive
 from lidar2xodr.model.opendrive import OpenDrive, ParamPoly3
 
 from .scenario import FRAME, LANE_W, PHI, Scenario, build, truth_xyz, truth_z
@@ -197,9 +198,55 @@ def test_failed_segment_is_listed_and_bridged(profile: Profile, tmp_path: Path) 
     total = sum(r.length_m for r in _main_roads(doc))
     assert total == pytest.approx(749.0, abs=0.05)  # first point s=0.3, last s=749.3
     assert check_links(doc) == [] and check_continuity(doc) == []
+    assert report.bridged_length_m == pytest.approx(100.0)
+    marked = {r.id: r.user_data for r in doc.roads if r.user_data}
+    assert len(marked) == 1
+    ((road_id, stretches),) = marked.items()
+    assert [code for code, _ in stretches] == ["lidar2xodr:source"] * len(stretches)
+    values = [v.split() for _, v in stretches]
+    assert [v[0] for v in values] == ["measured", "bridged", "measured"][: len(values)]
+    bridged = next(v for v in values if v[0] == "bridged")
+    assert float(bridged[2]) - float(bridged[1]) == pytest.approx(100.0, abs=1.0)
+    assert float(values[-1][2]) == pytest.approx(
+        next(r.length_m for r in doc.roads if r.id == road_id), abs=1e-3
+    )
     path = tmp_path / "bridged.xodr"
     write_opendrive(doc, path)
     assert [i for i in run_asam_qc(path) if i.level in ("error", "warning")] == []
+    again = {r.id: r.user_data for r in read_opendrive(path).roads if r.user_data}
+    assert again == marked
+
+
+def test_a_stretch_bridged_from_osm_is_marked_osm(profile: Profile) -> None:
+    doc, report = _export(build(drop=("10:0:f",)), profile)
+    (first,) = [r for r in doc.roads if r.user_data]
+    source, start, _ = first.user_data[0][1].split()
+    assert (source, float(start)) == ("osm", 0.0)
+    assert [v.split()[0] for _, v in first.user_data] == ["osm", "measured"]
+    assert report.bridged_length_m > 0
+
+
+def test_a_measured_map_has_no_source_user_data(
+    exported: tuple[Scenario, OpenDrive, ExportReport],
+) -> None:
+    _, doc, report = exported
+    assert [r.id for r in doc.roads if r.user_data] == []
+    assert report.bridged_length_m == 0.0
+    assert b'userData code="lidar2xodr' not in opendrive_to_bytes(doc)
+
+
+def test_a_chain_too_short_to_fit_fails_alone(profile: Profile) -> None:
+    sc = build(link_driven=True)
+    link = sc.results[-1]
+    sc.results[-1] = replace(link, reference_m=link.reference_m[:3])
+    doc, report = _export(sc, profile)
+    assert report.unfitted == {
+        link.segment_id: "export: reference line with 3 points: cannot fit a plan view"
+    }
+    assert link.segment_id in report.failed
+    main = _main_roads(doc)
+    assert main and all("way 30" not in r.name for r in main)
+    assert report.converted_length_m == pytest.approx(750.0)
 
 
 def test_unsupported_version_is_refused(profile: Profile) -> None:

@@ -405,7 +405,8 @@ def export_cmd(workspace: Path, out: Path, accuracy_m: float | None, allow_parti
     )
     click.echo(
         f"wrote {out}: {report.roads} roads, {report.junctions} junctions, "
-        f"{report.converted_length_m:.0f} of {report.driven_length_m:.0f} m converted"
+        f"{report.converted_length_m:.0f} of {report.driven_length_m:.0f} m converted, "
+        f"{report.bridged_length_m:.0f} m bridged"
     )
     for segment_id in report.failed:
         click.echo(f"for manual work: {segment_id}")

@@ -14,6 +14,13 @@ The recipe (:func:`export_map`):
 4. lanes (:mod:`.roads`): laneOffset, widths, marks, sections, links;
 5. ramps as junctions with spiral placeholder roads; header (:mod:`.header`).
 
+A road with bridged stretches (failed segments, :mod:`.stitch`) says so: one
+``<userData code="lidar2xodr:source" value="SOURCE S_START S_END"/>`` per stretch of one
+source (``measured``, ``bridged`` between measured neighbours, ``osm`` with an end pose from
+OSM; s in metres of the road); a road measured throughout has none. A chain whose plan view
+cannot be fitted (too few points) is left out alone: its segments are listed as failed with
+the reason (``unfitted``), the other chains are exported.
+
 Every number comes from ``ExportConfig`` (``params``), threaded down as keyword arguments;
 the plan-view fit takes its many as one :class:`~.fit.PlanFitSettings`
 (:func:`plan_fit_settings`).
@@ -24,12 +31,12 @@ from __future__ import annotations
 import itertools
 import logging
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from lidar2xodr.config import ExportConfig, Profile
-from lidar2xodr.errors import ConfigError
+from lidar2xodr.errors import ConfigError, SegmentError
 from lidar2xodr.export.fit import PlanFit, PlanFitSettings, fit_plan_view
 from lidar2xodr.export.header import make_header
 from lidar2xodr.export.junctions import (
@@ -60,7 +67,9 @@ class ExportReport:
     """What the export did. ``flagged``: segment id -> reasons (review); ``failed``: segment
     ids listed for manual work (bridged in the map where a neighbour was measured);
     ``fit_residual_max_m`` / ``fit_residual_rms_m``: input reference points vs the fitted
-    plan view; ``geometries``: paramPoly3 pieces written."""
+    plan view; ``geometries``: paramPoly3 pieces written; ``bridged_length_m``: driven
+    length of the bridged segments in the map; ``unfitted``: segment id -> reason, for the
+    segments of chains whose plan view could not be fitted (also in ``failed``)."""
 
     roads: int
     junctions: int
@@ -71,6 +80,8 @@ class ExportReport:
     geometries: int = 0
     fit_residual_max_m: float = 0.0
     fit_residual_rms_m: float = 0.0
+    bridged_length_m: float = 0.0
+    unfitted: Mapping[str, str] = field(default_factory=dict)
 
 
 @dataclass(frozen=True, slots=True)
@@ -131,13 +142,23 @@ def export_map(
     roads: list[Road] = []
     junctions: list[Junction] = []
     residuals: list[FloatArray] = [np.zeros(0)]
+    unfitted: dict[str, str] = {}
+    bridged_m = unfitted_m = 0.0
     for chain in stitched.chains:
-        out = _export_chain(
-            chain, network, driven_ways, profile=profile, params=params, fit=fit, ids=ids
-        )
+        try:
+            out = _export_chain(
+                chain, network, driven_ways, profile=profile, params=params, fit=fit, ids=ids
+            )
+        except SegmentError as err:
+            first, last = chain.pieces[0].segment.id, chain.pieces[-1].segment.id
+            log.warning("chain %s..%s left out: %s", first, last, err)
+            unfitted |= {p.segment.id: f"export: {err}" for p in chain.pieces if not p.derived}
+            unfitted_m += sum(p.segment.length_m for p in chain.pieces if not p.derived)
+            continue
         roads.extend(out.roads)
         junctions.extend(out.junctions)
         residuals.append(out.residual_m)
+        bridged_m += sum(p.segment.length_m for p in chain.pieces if p.derived)
     header = make_header(
         roads,
         frame=frame,
@@ -151,12 +172,14 @@ def export_map(
         roads=len(roads),
         junctions=len(junctions),
         driven_length_m=stitched.driven_length_m,
-        converted_length_m=stitched.converted_length_m,
-        flagged=stitched.flagged,
-        failed=stitched.failed,
+        converted_length_m=stitched.converted_length_m - unfitted_m,
+        flagged={k: v for k, v in stitched.flagged.items() if k not in unfitted},
+        failed=tuple(sorted(set(stitched.failed) | set(unfitted))),
         geometries=sum(len(r.plan_view) for r in roads),
         fit_residual_max_m=float(residual.max(initial=0.0)),
         fit_residual_rms_m=float(np.sqrt(np.mean(residual**2))) if residual.size else 0.0,
+        bridged_length_m=float(bridged_m),
+        unfitted=unfitted,
     )
     return OpenDrive(header, tuple(roads), tuple(junctions)), report
 
@@ -268,6 +291,7 @@ def _export_chain(
             chain,
             span,
             plan,
+            piece_s=piece_s,
             elevation=elevation,
             superelevation=superelevation,
             layout=layout,
@@ -341,6 +365,7 @@ def _road(
     span: _Span,
     plan: PlanFit,
     *,
+    piece_s: FloatArray,
     elevation: tuple[Cubic, ...],
     superelevation: tuple[Cubic, ...],
     layout: ChainLayout,
@@ -366,6 +391,33 @@ def _road(
         lane_offset=(Cubic(0.0, layout.lane_offset_m),),
         road_type="motorway",
         speed_kmh=edge.maxspeed_kmh,
+        user_data=_sources(chain, piece_s, start, end),
+    )
+
+
+_SOURCE_CODE = "lidar2xodr:source"
+
+
+def _sources(
+    chain: Chain, piece_s: FloatArray, start_m: float, end_m: float
+) -> tuple[tuple[str, str], ...]:
+    """The road's ``lidar2xodr:source`` userData (module docstring): one per stretch of one
+    source within chain s [start_m, end_m] (``piece_s``: chain s of each piece start, and
+    the end); none when measured throughout."""
+    stretches: list[tuple[str, float, float]] = []
+    for piece, a, b in zip(chain.pieces, piece_s[:-1], piece_s[1:], strict=True):
+        lo, hi = max(float(a), start_m), min(float(b), end_m)
+        if hi - lo <= 1e-6:
+            continue
+        if stretches and stretches[-1][0] == piece.source:
+            stretches[-1] = (piece.source, stretches[-1][1], hi)
+        else:
+            stretches.append((piece.source, lo, hi))
+    if all(source == "measured" for source, _, _ in stretches):
+        return ()
+    return tuple(
+        (_SOURCE_CODE, f"{source} {lo - start_m:.3f} {hi - start_m:.3f}")
+        for source, lo, hi in stretches
     )
 
 

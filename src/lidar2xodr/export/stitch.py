@@ -17,7 +17,9 @@ pose of the previous measured segment to the start pose of the next. Where a nei
 missing (failure at a chain end), its pose comes from the OSM edge shifted from the carriageway
 centre to the middle of the leftmost lane (lanes x lane width from the profile). Bridged
 pieces are marked ``derived`` and flagged "bridged" (lower quality: no measured marking);
-their lanes use the profile widths. A chain without any measured segment is left out.
+their lanes use the profile widths; their ``source`` says which: ``"bridged"`` between two
+measured neighbours, ``"osm"`` where an end pose comes from OSM. A chain without any
+measured segment is left out.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ import logging
 from collections import defaultdict
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
@@ -42,6 +45,9 @@ from lidar2xodr.model import (
 
 log = logging.getLogger(__name__)
 
+#: Where a piece's reference line comes from (module docstring).
+Source = Literal["measured", "bridged", "osm"]
+
 _MIN_POINTS = 2  # a line needs two points to have a direction (structural, not tuning)
 
 
@@ -51,12 +57,14 @@ class Piece:
 
     ``points_m``: (N, 3) map frame, continuous with the next piece (its first point appended).
     ``derived``: bridged from neighbours / OSM, not measured. ``result`` None when derived.
+    ``source``: measured, bridged between measured neighbours, or with an end from OSM.
     """
 
     segment: Segment
     points_m: FloatArray
     derived: bool
     result: SegmentResult | None
+    source: Source = "measured"
 
     @property
     def edge(self) -> OsmEdge:
@@ -157,12 +165,14 @@ def _stitch_run(
         np.asarray(by_id[s.id].reference_m, dtype=np.float64) if s.id in by_id else None
         for s in run
     ]
+    sources: dict[int, Source] = {}
     lines = _fill_bridges(
         run,
         lines,
         frame,
         lane_width_m,
         flags,
+        sources=sources,
         step_m=bridge_step_m,
         heading_points=heading_points,
     )
@@ -182,7 +192,7 @@ def _stitch_run(
                     f"lateral offset {offset:+.2f} m to the previous segment {seg.id}"
                 )
         derived = seg.id not in by_id
-        pieces.append(Piece(seg, line, derived, by_id.get(seg.id)))
+        pieces.append(Piece(seg, line, derived, by_id.get(seg.id), sources.get(k, "measured")))
     return Chain(tuple(pieces))
 
 
@@ -216,11 +226,13 @@ def _fill_bridges(
     lane_width_m: float,
     flags: dict[str, list[str]],
     *,
+    sources: dict[int, Source],
     step_m: float,
     heading_points: int,
 ) -> list[FloatArray | None]:
     """Replace every missing line by a bridge between its neighbours (module docstring):
-    points every ``step_m``, end headings over ``heading_points`` points."""
+    points every ``step_m``, end headings over ``heading_points`` points; ``sources`` gets
+    the source of every bridged index."""
     out = list(lines)
     k = 0
     while k < len(run):
@@ -247,6 +259,7 @@ def _fill_bridges(
             a, b = round(float(cuts[i - k])), round(float(cuts[i - k + 1]))
             out[i] = curve[a : max(b, a + 1) + 1] if i + 1 < j else curve[a:]
             flags[run[i].id].append("bridged: failed segment, line derived from neighbours/OSM")
+            sources[i] = "bridged" if k > 0 and j < len(run) else "osm"
         k = j
     return out
 

@@ -182,6 +182,8 @@ def _road_element(road: Road) -> Any:
         _sub(lanes, "laneOffset", _cubic_attrs(c, f"{w} laneOffset"))
     for section in road.lane_sections:
         _section_element(lanes, section, w)
+    for code, value in road.user_data:
+        _sub(element, "userData", [("code", code), ("value", value)])
     return element
 
 
@@ -411,6 +413,9 @@ class _Reader:
             road_type=road_type,
             speed_kmh=speed,
             rule="LHT" if rule == "LHT" else "RHT",
+            user_data=tuple(
+                (u.get("code", ""), u.get("value", "")) for u in el.findall("userData")
+            ),
         )
 
     def road_type(self, el: Any) -> tuple[str, float | None]:

@@ -121,6 +121,9 @@ class RoadLink:
 
 @dataclass(frozen=True, slots=True)
 class Road:
+    """One ``<road>``. ``user_data``: its ``<userData code value>`` elements in order (a code
+    may repeat: the export writes one ``lidar2xodr:source`` per s-range, see io/opendrive)."""
+
     id: str
     length_m: float
     plan_view: tuple[PlanGeometry, ...]
@@ -135,6 +138,7 @@ class Road:
     road_type: str = "motorway"
     speed_kmh: float | None = None
     rule: Literal["RHT", "LHT"] = "RHT"
+    user_data: tuple[tuple[str, str], ...] = ()
 
 
 @dataclass(frozen=True, slots=True)

@@ -274,7 +274,11 @@ def _check_converted(workspace: Workspace, report: ExportReport, out: Path) -> N
         return
     manifest = workspace.manifest()
     reasons = Counter(
-        _reason_text(segment_id, manifest[segment_id].reason if segment_id in manifest else "")
+        _reason_text(
+            segment_id,
+            report.unfitted.get(segment_id)
+            or (manifest[segment_id].reason if segment_id in manifest else ""),
+        )
         for segment_id in report.failed
     )
     what = "no road" if not report.roads else f"{100 * share:.0f} % of the driven length"

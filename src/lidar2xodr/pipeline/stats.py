@@ -33,6 +33,7 @@ class RunStats:
     failed_reasons: Mapping[str, str]
     flagged_reasons: Mapping[str, tuple[str, ...]]
     profile: str = ""
+    bridged_length_m: float = 0.0  # driven length of failed segments bridged in the map
 
     @property
     def success_rate(self) -> float:
@@ -82,13 +83,15 @@ def run_stats(workspace: Workspace, report: ExportReport, times: Mapping[str, fl
         peak_memory_mb=peak_kb / 1024.0,
         failed_reasons={
             k: r.reason for k, r in manifest.items() if r.status is SegmentStatus.FAILED
-        },
+        }
+        | dict(report.unfitted),
         flagged_reasons={
             k: r.flags or (r.reason,)
             for k, r in manifest.items()
             if r.status is SegmentStatus.FLAGGED
         },
         profile=workspace.config.profile.name,
+        bridged_length_m=float(report.bridged_length_m),
     )
 
 
