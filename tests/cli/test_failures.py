@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
+from lxml import etree
 
 from lidar2xodr.cli import main
 from lidar2xodr.io.opendrive import read_opendrive
@@ -129,3 +130,17 @@ def test_a_full_disk_is_one_line_and_leaves_no_file(
         [f"lidar2xodr: error: {tmp_path / 'map.xodr'}: No space left on device"],
     )
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_drive_without_an_object_list_gives_the_ego_alone(
+    pointless: tuple[Path, Path], workspace: Path, tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    bag, _ = pointless
+    xodr, xosc = workspace.parent / "map.xodr", tmp_path / "drive.xosc"
+    args = ["scenario", str(bag), "--xodr", str(xodr), "--out", str(xosc)]
+    result = CliRunner().invoke(main, args)
+    assert result.exit_code == 0, result.output
+    assert f"wrote {xosc}: 1 entities" in result.output
+    assert f"{bag}: no object list topic: the scenario holds the ego alone" in caplog.text
+    names = [o.get("name") for o in etree.parse(str(xosc)).getroot().iter("ScenarioObject")]
+    assert names == ["ego"]

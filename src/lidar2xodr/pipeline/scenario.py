@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import logging
 import os
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 from lidar2xodr.errors import InputError
 from lidar2xodr.geo import LocalFrame
+from lidar2xodr.model import DetectedObject
+
+log = logging.getLogger(__name__)
 
 
 def write_drive_scenario(
@@ -21,8 +25,9 @@ def write_drive_scenario(
     imu_topic: str | None = None,
 ) -> int:
     """OpenSCENARIO of the recorded drive on ``xodr`` (paper IV): ego + tracked objects in
-    the map's own projection; the map referenced relative to ``out``. Returns the number of
-    entities written."""
+    the map's own projection; the map referenced relative to ``out``. A drive without an
+    object list gives the ego alone (with a warning). Returns the number of entities
+    written."""
     from lidar2xodr.export.scenario import build_scenario
     from lidar2xodr.io.bag import DriveReader
     from lidar2xodr.io.opendrive import read_opendrive
@@ -40,12 +45,15 @@ def write_drive_scenario(
         objects_topic=objects_topic,
         require_lidar=False,
     ) as reader:
+        objects: Iterable[tuple[int, list[DetectedObject]]] = ()
         if reader.selection.objects is None:
-            raise InputError(f"{bags[0]}: no object list topic (give --objects-topic)")
+            log.warning("%s: no object list topic: the scenario holds the ego alone", bags[0])
+        else:
+            objects = reader.iter_objects()
         trajectory = reader.read_trajectory()
         scenario = build_scenario(
             trajectory,
-            reader.iter_objects(),
+            objects,
             frame=frame,
             xodr_relpath=os.path.relpath(xodr.resolve(), out.resolve().parent),
             min_track_s=min_track_s,
