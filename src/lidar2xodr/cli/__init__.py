@@ -57,6 +57,7 @@ def main(ctx: click.Context, debug: bool, quiet: bool) -> None:
     """OpenDRIVE HD maps from LiDAR test drives and OpenStreetMap."""
     ctx.ensure_object(dict)
     ctx.obj["debug"] = debug
+    ctx.obj["quiet"] = quiet
     level = logging.DEBUG if debug else logging.WARNING if quiet else logging.INFO
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
     for noisy in ("distributed", "matplotlib", "PIL", "fsspec", "asyncio", "tornado"):
@@ -76,6 +77,12 @@ class _OutPath(click.Path):
         path = super().convert(value, param, ctx)
         Path(os.fsdecode(path)).parent.mkdir(parents=True, exist_ok=True)
         return path
+
+
+def _progress() -> ProgressReporter:
+    """The progress of the running command: bar or log lines, nothing under ``-q``."""
+    obj = click.get_current_context().find_root().obj or {}
+    return ProgressReporter(quiet=bool(obj.get("quiet")))
 
 
 existing_path = click.Path(exists=True, path_type=Path)
@@ -217,16 +224,14 @@ def simulate_cmd(
         return
     if scenario_name is None or out_dir is None:
         raise click.UsageError("--scenario and --out are required (or --list)")
-    from tqdm import tqdm
-
     from lidar2xodr.simulation.scenarios import get_scenario
     from lidar2xodr.simulation.simulate import simulate
 
     get_scenario(scenario_name, seed=seed, length_km=length_km, sensor=sensor)  # fail early
-    with tqdm(total=100, unit="%", desc=scenario_name, leave=False) as bar:
+    with _progress() as reporter:
 
         def progress(fraction: float) -> None:
-            bar.update(round(fraction * 100) - bar.n)
+            reporter(f"simulate {scenario_name} (%)", 100 * fraction, 100)
 
         result = simulate(
             scenario_name,
@@ -280,7 +285,7 @@ def segment_cmd(
     from lidar2xodr.config import load_config, names_a_profile
     from lidar2xodr.pipeline import segment_drive
 
-    with ProgressReporter() as progress:
+    with _progress() as progress:
         store = segment_drive(
             bags,
             osm_path,
@@ -360,7 +365,7 @@ def build_cmd(
     from lidar2xodr.config import load_config, names_a_profile
     from lidar2xodr.pipeline import build
 
-    with ProgressReporter() as progress:
+    with _progress() as progress:
         stats = build(
             bags,
             osm_path,
@@ -495,7 +500,7 @@ def demo_cmd(out: Path, scenario: str, length_km: float, jobs: int | None) -> No
     """Simulate a short drive, build its map, evaluate it against the truth (a few minutes)."""
     from lidar2xodr.demo import run_demo
 
-    with ProgressReporter() as progress:
+    with _progress() as progress:
         result = run_demo(out, scenario=scenario, length_km=length_km, jobs=jobs, progress=progress)
     echo_run_summary(result.stats)
     ev = result.evaluation

@@ -106,9 +106,11 @@ def echo_inspect(report: dict[str, Any]) -> None:
 
 
 class ProgressReporter:
-    """``progress(stage, done, total)``: a tqdm bar on a terminal, else a log line per 10 %."""
+    """``progress(stage, done, total)``: a tqdm bar on a terminal, else a log line per 10 %;
+    nothing when ``quiet`` (``-q``)."""
 
-    def __init__(self) -> None:
+    def __init__(self, *, quiet: bool = False) -> None:
+        self._quiet = quiet
         self._terminal = sys.stderr.isatty()
         self._bars: dict[str, Any] = {}
         self._logged: dict[str, int] = {}
@@ -121,6 +123,8 @@ class ProgressReporter:
             bar.close()
 
     def __call__(self, stage: str, done: float, total: float) -> None:
+        if self._quiet:
+            return
         if self._terminal:
             from tqdm import tqdm
 
