@@ -529,3 +529,19 @@ def test_truncated_bag(tmp_path: Path, storage: str) -> None:
         DriveReader([path]) as reader,
     ):
         list(reader.iter_lidar_frames())
+
+
+def test_a_bug_in_our_code_is_not_reported_as_an_unreadable_bag(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Issue 19 item 7: only format errors become "not a readable bag"; ours stay bugs."""
+    path = tmp_path / "drive"
+    with BagWriter(path) as w:
+        w.write_fix(T0_NS, 48.0, 9.0, 0.0, 0.1)
+
+    def broken(*, ros1: bool) -> Any:
+        raise KeyError("a bug of ours")
+
+    monkeypatch.setattr("lidar2xodr.io.bag.reader.make_typestore", broken)
+    with pytest.raises(KeyError, match="a bug of ours"):
+        DriveReader([path], require_lidar=False)

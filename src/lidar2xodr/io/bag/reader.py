@@ -12,17 +12,24 @@ import contextlib
 import logging
 import sqlite3
 import struct
+import sys
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import Any, Self
 
+import apsw
 import numpy as np
 from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.rosbag1 import ReaderError as Reader1Error
 from rosbags.rosbag2 import ReaderError as Reader2Error
 from rosbags.serde import SerdeError
 from rosbags.typesys import TypesysError
+
+if sys.version_info >= (3, 14):
+    from compression.zstd import ZstdError
+else:
+    from backports.zstd import ZstdError
 
 from lidar2xodr.errors import BagError
 from lidar2xodr.io.bag.ins import (
@@ -65,7 +72,9 @@ from lidar2xodr.model import DetectedObject, FloatArray, IntArray, LidarFrame, T
 
 log = logging.getLogger(__name__)
 
-#: what rosbags, sqlite3 and the MCAP/zstd readers raise on unreadable or corrupt bags
+#: what rosbags, sqlite (apsw) and the MCAP / zstd readers raise on unreadable or corrupt bags
+#: (rosbags wraps most of its own KeyError / struct.error in its ReaderError). Not KeyError,
+#: IndexError, ValueError or AssertionError: from our own code they are bugs, not bad bags.
 ROSBAGS_ERRORS: tuple[type[BaseException], ...] = (
     AnyReaderError,
     Reader1Error,
@@ -73,14 +82,16 @@ ROSBAGS_ERRORS: tuple[type[BaseException], ...] = (
     SerdeError,
     TypesysError,
     sqlite3.Error,
+    apsw.Error,
     struct.error,
     OSError,
     EOFError,
-    KeyError,
-    IndexError,
-    ValueError,
-    AssertionError,
+    ZstdError,
 )
+#: what rosbags' message deserialisers raise on corrupt message bytes (a short buffer:
+#: IndexError, numpy's ValueError; a broken string: UnicodeDecodeError, a ValueError); caught
+#: around rosbags' ``deserialize`` alone, never around our decoders.
+MESSAGE_ERRORS: tuple[type[BaseException], ...] = (*ROSBAGS_ERRORS, IndexError, ValueError)
 
 
 class DriveReader:
@@ -260,7 +271,7 @@ class DriveReader:
             for conn, time_ns, raw in reader.messages(
                 connections=conns, start=start_ns, stop=end_ns
             ):
-                yield conn.msgtype, int(time_ns), reader.deserialize(raw, conn.msgtype)
+                yield conn.msgtype, int(time_ns), self._deserialize(raw, conn.msgtype, topic)
         except BagError:
             raise
         except ROSBAGS_ERRORS as err:
@@ -330,7 +341,7 @@ class DriveReader:
         assert self._reader is not None
         try:
             return self._reader.deserialize(raw, msgtype)
-        except ROSBAGS_ERRORS as err:
+        except MESSAGE_ERRORS as err:
             msg = f"{self.name}: cannot read {topic}: {err}"
             raise BagError(msg) from err
 
