@@ -1,13 +1,15 @@
 """Command line: parses arguments, calls one library function per command, formats errors.
 
 Heavy imports live inside the commands (fast ``--help``). Only this module maps
-:class:`~lidar2xodr.errors.Lidar2XodrError` to exit code 2 and one line on stderr;
-``--debug`` shows the traceback instead.
+:class:`~lidar2xodr.errors.Lidar2XodrError` and :class:`OSError` (permission denied, disk
+full, ...: the line names the file) to exit code 2 and one line on stderr; ``--debug``
+shows the traceback instead. The folder an output goes into is created (``--out new/x``).
 """
 
 from __future__ import annotations
 
 import logging
+import os
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -30,15 +32,16 @@ log = logging.getLogger("lidar2xodr")
 
 
 class _Group(click.Group):
-    """Turns our errors into one line on stderr and exit code 2."""
+    """Turns our errors and the operating system's into one line on stderr and exit code 2."""
 
     def invoke(self, ctx: click.Context) -> Any:
         try:
             return super().invoke(ctx)
-        except Lidar2XodrError as err:
+        except (Lidar2XodrError, OSError) as err:
             if ctx.obj and ctx.obj.get("debug"):
                 raise
-            click.echo(f"lidar2xodr: error: {err}", err=True)
+            text = str(err) if isinstance(err, Lidar2XodrError) else _os_error_text(err)
+            click.echo(f"lidar2xodr: error: {text}", err=True)
             ctx.exit(EXIT_INPUT)
         except KeyboardInterrupt:
             click.echo("lidar2xodr: interrupted", err=True)
@@ -54,14 +57,36 @@ def main(ctx: click.Context, debug: bool, quiet: bool) -> None:
     """OpenDRIVE HD maps from LiDAR test drives and OpenStreetMap."""
     ctx.ensure_object(dict)
     ctx.obj["debug"] = debug
+    ctx.obj["quiet"] = quiet
     level = logging.DEBUG if debug else logging.WARNING if quiet else logging.INFO
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
     for noisy in ("distributed", "matplotlib", "PIL", "fsspec", "asyncio", "tornado"):
         logging.getLogger(noisy).setLevel(max(level, logging.WARNING))
 
 
+def _os_error_text(err: OSError) -> str:
+    """``PATH: Permission denied``: the file(s) the error names and the system's reason."""
+    names = [os.fsdecode(n) for n in (err.filename, err.filename2) if n is not None]
+    return ": ".join([*names, err.strerror]) if names and err.strerror else str(err)
+
+
+class _OutPath(click.Path):
+    """A file or folder to write: its parent folder is created (``--out newdir/map.xodr``)."""
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        path = super().convert(value, param, ctx)
+        Path(os.fsdecode(path)).parent.mkdir(parents=True, exist_ok=True)
+        return path
+
+
+def _progress() -> ProgressReporter:
+    """The progress of the running command: bar or log lines, nothing under ``-q``."""
+    obj = click.get_current_context().find_root().obj or {}
+    return ProgressReporter(quiet=bool(obj.get("quiet")))
+
+
 existing_path = click.Path(exists=True, path_type=Path)
-out_path = click.Path(dir_okay=True, path_type=Path)
+out_path = _OutPath(dir_okay=True, path_type=Path)
 
 
 #: A click option (or a group of them) applied to a command function.
@@ -89,6 +114,12 @@ _bag_options = _options(
     click.option("--lidar-topic", help="LiDAR topic (default: auto-detect by type)."),
     _pose_topic_options,
     click.option("--calib", type=existing_path, help="Extrinsic YAML (io/calib.py)."),
+)
+#: --allow-partial: write a map that holds little or none of the drive (build, export).
+_allow_partial_option = click.option(
+    "--allow-partial",
+    is_flag=True,
+    help="Write the map even with no road or less than export.min_converted_share converted.",
 )
 #: The configuration of a run.
 _config_options = _options(
@@ -193,16 +224,14 @@ def simulate_cmd(
         return
     if scenario_name is None or out_dir is None:
         raise click.UsageError("--scenario and --out are required (or --list)")
-    from tqdm import tqdm
-
     from lidar2xodr.simulation.scenarios import get_scenario
     from lidar2xodr.simulation.simulate import simulate
 
     get_scenario(scenario_name, seed=seed, length_km=length_km, sensor=sensor)  # fail early
-    with tqdm(total=100, unit="%", desc=scenario_name, leave=False) as bar:
+    with _progress() as reporter:
 
         def progress(fraction: float) -> None:
-            bar.update(round(fraction * 100) - bar.n)
+            reporter(f"simulate {scenario_name} (%)", 100 * fraction, 100)
 
         result = simulate(
             scenario_name,
@@ -256,7 +285,7 @@ def segment_cmd(
     from lidar2xodr.config import load_config, names_a_profile
     from lidar2xodr.pipeline import segment_drive
 
-    with ProgressReporter() as progress:
+    with _progress() as progress:
         store = segment_drive(
             bags,
             osm_path,
@@ -308,6 +337,7 @@ def segment_plot_cmd(workspace: Path, segment_id: str, out: Path) -> None:
 @click.option("--objects-topic", help="Object list topic for --scenario (default: auto).")
 @click.option("--min-track-s", default=2.0, show_default=True, help="Shortest track kept.")
 @click.option("--force", is_flag=True, help="Redo finished segments.")
+@_allow_partial_option
 @click.option("--json", "as_json", is_flag=True, help="Print the run statistics as JSON.")
 def build_cmd(
     *,
@@ -328,13 +358,14 @@ def build_cmd(
     objects_topic: str | None,
     min_track_s: float,
     force: bool,
+    allow_partial: bool,
     as_json: bool,
 ) -> None:
     """Build the OpenDRIVE map of a drive: segment, extract, export (paper Fig. 2)."""
     from lidar2xodr.config import load_config, names_a_profile
     from lidar2xodr.pipeline import build
 
-    with ProgressReporter() as progress:
+    with _progress() as progress:
         stats = build(
             bags,
             osm_path,
@@ -353,6 +384,7 @@ def build_cmd(
             objects_topic=objects_topic,
             min_track_s=min_track_s,
             force=force,
+            allow_partial=allow_partial,
             progress=progress,
         )
     if as_json:
@@ -367,15 +399,19 @@ def build_cmd(
 @click.argument("workspace", type=existing_path)
 @click.option("--out", required=True, type=out_path, help="OpenDRIVE file to write.")
 @click.option("--accuracy-m", type=float, help="Measured accuracy for the header's dataQuality.")
-def export_cmd(workspace: Path, out: Path, accuracy_m: float | None) -> None:
+@_allow_partial_option
+def export_cmd(workspace: Path, out: Path, accuracy_m: float | None, allow_partial: bool) -> None:
     """Re-export the map from a workspace without reprocessing (after manual correction)."""
     from lidar2xodr.pipeline import export_workspace
     from lidar2xodr.segmentation.workspace import Workspace
 
-    report = export_workspace(Workspace.open(workspace), out, accuracy_m=accuracy_m)
+    report = export_workspace(
+        Workspace.open(workspace), out, accuracy_m=accuracy_m, allow_partial=allow_partial
+    )
     click.echo(
         f"wrote {out}: {report.roads} roads, {report.junctions} junctions, "
-        f"{report.converted_length_m:.0f} of {report.driven_length_m:.0f} m converted"
+        f"{report.converted_length_m:.0f} of {report.driven_length_m:.0f} m converted, "
+        f"{report.bridged_length_m:.0f} m bridged"
     )
     for segment_id in report.failed:
         click.echo(f"for manual work: {segment_id}")
@@ -464,7 +500,7 @@ def demo_cmd(out: Path, scenario: str, length_km: float, jobs: int | None) -> No
     """Simulate a short drive, build its map, evaluate it against the truth (a few minutes)."""
     from lidar2xodr.demo import run_demo
 
-    with ProgressReporter() as progress:
+    with _progress() as progress:
         result = run_demo(out, scenario=scenario, length_km=length_km, jobs=jobs, progress=progress)
     echo_run_summary(result.stats)
     ev = result.evaluation
@@ -537,7 +573,7 @@ def report_cmd(workspace: Path, out: Path, reference: Path | None, xodr: Path | 
     with tempfile.TemporaryDirectory(prefix="lidar2xodr-report-") as tmp:
         if reference is not None and xodr is None:
             xodr = Path(tmp) / "map.xodr"
-            export_workspace(store, xodr)
+            export_workspace(store, xodr, allow_partial=True)
         report(store, out, reference=reference, xodr=xodr)
     click.echo(f"wrote {out}")
 

@@ -35,6 +35,7 @@ class RunStats:
     profile: str = ""
     #: places a simulated car would jump in the map (evaluation.drivability); 0 is the goal
     drivability_problems: int = 0
+    bridged_length_m: float = 0.0  # driven length of failed segments bridged in the map
 
     @property
     def success_rate(self) -> float:
@@ -90,7 +91,8 @@ def run_stats(
         peak_memory_mb=peak_kb / 1024.0,
         failed_reasons={
             k: r.reason for k, r in manifest.items() if r.status is SegmentStatus.FAILED
-        },
+        }
+        | dict(report.unfitted),
         flagged_reasons={
             k: r.flags or (r.reason,)
             for k, r in manifest.items()
@@ -98,6 +100,7 @@ def run_stats(
         },
         profile=workspace.config.profile.name,
         drivability_problems=drivability_problems,
+        bridged_length_m=float(report.bridged_length_m),
     )
 
 
