@@ -212,6 +212,7 @@ class ReconcileConfig(_Frozen):
     shift_weight: float = 1.0  # cost per III-G score point a shift loses in the segment
     unknown_shift_cost: float = 20.0  # cost per lane where the segment reports no shift cost
     heading_points: int = 5  # reference points of the end direction at a joint
+    accept_offset_m: float = 0.5  # a moved segment must meet its neighbours this closely
 
 
 class ExportConfig(_Frozen):

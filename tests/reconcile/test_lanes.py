@@ -21,6 +21,7 @@ PARAMS = JointLaneParams(
     shift_weight=DEFAULTS.shift_weight,
     unknown_shift_cost=DEFAULTS.unknown_shift_cost,
     heading_points=DEFAULTS.heading_points,
+    accept_offset_m=DEFAULTS.accept_offset_m,
 )
 IDENTITY = Transform("map", "segment", np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0]))
 
@@ -99,3 +100,10 @@ def test_a_failed_segment_splits_the_chain() -> None:
     segments, results = chain([0, 0, -W, -W, -W, -W], [3.0] * 6)
     results["w1-e1-f"] = None
     assert shifts_of(segments, results) == {}  # nothing measured beside the stretch
+
+
+def test_an_error_of_no_whole_number_of_lanes_is_left_to_the_second_pass() -> None:
+    """2.4 lanes off (a segment at a lane drop matched to the wrong borders and the wrong
+    count): moving it two lanes would still leave both joints 1.5 m off: no shift."""
+    segments, results = chain([0, 0, -2.4 * W, 0, 0], [3.0] * 5)
+    assert shifts_of(segments, results) == {}

@@ -158,6 +158,7 @@ def reconcile(
                 shift_weight=params.shift_weight,
                 unknown_shift_cost=params.unknown_shift_cost,
                 heading_points=params.heading_points,
+                accept_offset_m=params.accept_offset_m,
             ),
         )
         for d in decisions:  # absolute: the first pass may have been moved already

@@ -27,8 +27,10 @@ reference line then lies ``k`` lane widths further left). The cost of a state se
 The ego's lane track is in this already: both reference lines are in the map frame the
 ego's poses give, so a continuous ego path and meeting reference lines are one condition.
 The minimum over all sequences is found by dynamic programming (Viterbi) per chain; a failed
-segment splits the chain (its bridge carries no evidence). The result is deterministic: a
-function of the first-pass results alone, ties broken towards no shift.
+segment splits the chain (its bridge carries no evidence). A segment is only moved when it
+then meets its neighbours at both joints within ``accept_offset_m``: an error that is not a
+whole number of lanes is left to the second pass with the neighbours' votes. The result is
+deterministic: a function of the first-pass results alone, ties broken towards no shift.
 """
 
 from __future__ import annotations
@@ -54,6 +56,7 @@ class JointLaneParams:
     shift_weight: float
     unknown_shift_cost: float
     heading_points: int
+    accept_offset_m: float
 
 
 @dataclass(frozen=True, slots=True)
@@ -118,11 +121,24 @@ def _solve(
     for j in range(1, len(part)):
         cost_zero += float(_pair_costs(part[j - 1], part[j], shifts, params)[zero, zero])
     gain = cost_zero - float(total.min())
+    joints = [
+        _lateral_offset(part[j - 1][1].reference_m, part[j][1].reference_m[0], params)
+        + (shifts[states[j]] - shifts[states[j - 1]]) * params.lane_width_m
+        for j in range(1, len(part))
+    ]
     return [
         JointDecision(segment.id, round(shifts[s]), gain)
-        for (segment, _), s in zip(part, states, strict=True)
-        if shifts[s] != 0
+        for j, ((segment, _), s) in enumerate(zip(part, states, strict=True))
+        if shifts[s] != 0 and _meets(joints, j, params.accept_offset_m)
     ]
+
+
+def _meets(joints: Sequence[float], j: int, accept_offset_m: float) -> bool:
+    """Whether segment ``j`` meets its measured neighbours after the shifts: a shift that
+    leaves a joint more than ``accept_offset_m`` off did not find the segment's lane (its
+    error is not a whole number of lanes) and is not made."""
+    around = [joints[i] for i in (j - 1, j) if 0 <= i < len(joints)]
+    return all(abs(offset) <= accept_offset_m for offset in around)
 
 
 def _tie_break(shifts: FloatArray) -> FloatArray:
