@@ -1,0 +1,111 @@
+"""The export stage run on a workspace (paper III-H): its finished results into one map,
+which is written only when it holds enough of the drive; the export's flags go back into
+the manifest."""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Mapping
+from dataclasses import replace
+from pathlib import Path
+
+from lidar2xodr.errors import ExportError, WorkspaceError
+from lidar2xodr.export import ExportReport
+from lidar2xodr.model import SegmentStatus
+from lidar2xodr.pipeline import stages
+from lidar2xodr.pipeline.executor import FINISHED
+from lidar2xodr.segmentation.workspace import Workspace
+
+
+def export_workspace(
+    workspace: Workspace,
+    out: Path,
+    *,
+    accuracy_m: float | None = None,
+    allow_partial: bool = False,
+) -> ExportReport:
+    """Export the map from the results in ``workspace`` (paper III-H); no reprocessing.
+
+    Uses every result whose status is done, flagged or manual; failed segments are listed
+    in the report for manual work. Segments the export flags (lateral offset to a neighbour)
+    get status flagged with the reason in the manifest. A map without any road, or with
+    less than ``export.min_converted_share`` of the driven length converted, is not
+    written (:class:`~lidar2xodr.errors.ExportError`, the workspace stays as it is for
+    inspection) unless ``allow_partial``.
+    """
+    from lidar2xodr.io.opendrive import write_opendrive
+
+    manifest = workspace.manifest()
+    if not manifest:
+        raise WorkspaceError(f"{workspace.location}: no segments (run segment or build first)")
+    segments = [workspace.read_segment(s) for s in workspace.segment_ids()]
+    results = []
+    for segment in segments:
+        if manifest[segment.id].status in FINISHED:
+            result = workspace.read_result(segment.id)
+            if result is not None:
+                results.append(result)
+    failed = [s.id for s in segments if s.id not in {r.segment_id for r in results}]
+    doc, report = stages.export(
+        results,
+        segments,
+        workspace.network,
+        frame=workspace.frame,
+        config=workspace.config,
+        failed=failed,
+        accuracy_m=accuracy_m,
+    )
+    _record_flags(workspace, report.flagged)
+    if not allow_partial:
+        _check_converted(workspace, report, out)
+    write_opendrive(doc, out)
+    return report
+
+
+def _check_converted(workspace: Workspace, report: ExportReport, out: Path) -> None:
+    """Raise when the map would hold no road or too little of the drive (one line: the
+    share, and the most common failure reason with its count)."""
+    share = report.converted_length_m / report.driven_length_m if report.driven_length_m else 0.0
+    least = workspace.config.export.min_converted_share
+    if report.roads and share >= least:
+        return
+    manifest = workspace.manifest()
+    reasons = Counter(
+        _reason_text(
+            segment_id,
+            report.unfitted.get(segment_id)
+            or (manifest[segment_id].reason if segment_id in manifest else ""),
+        )
+        for segment_id in report.failed
+    )
+    what = "no road" if not report.roads else f"{100 * share:.0f} % of the driven length"
+    why = f"{report.converted_length_m:.0f} of {report.driven_length_m:.0f} m converted"
+    if reasons:
+        reason, count = min(reasons.items(), key=lambda item: (-item[1], item[0]))
+        why += f"; {reason} on {count} of {len(manifest)} segments"
+    raise ExportError(
+        f"{out}: not written, the map would hold {what} (least "
+        f"export.min_converted_share {100 * least:.0f} %): {why}; --allow-partial writes it"
+    )
+
+
+def _reason_text(segment_id: str, reason: str) -> str:
+    """A manifest reason without its leading segment id ("w1-e0-f: no LiDAR points")."""
+    text = reason.removeprefix(f"{segment_id}: ").strip()
+    return text or "no result"
+
+
+def _record_flags(workspace: Workspace, flagged: Mapping[str, tuple[str, ...]]) -> None:
+    manifest = workspace.manifest()
+    changed = [
+        replace(
+            manifest[segment_id],
+            status=SegmentStatus.FLAGGED,
+            reason="; ".join(reasons),
+            flags=tuple(reasons),
+        )
+        for segment_id, reasons in sorted(flagged.items())
+        if segment_id in manifest and manifest[segment_id].status is SegmentStatus.DONE
+    ]
+    if changed:
+        workspace.update_manifest(changed)
