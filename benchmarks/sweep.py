@@ -18,6 +18,7 @@ import json
 import platform
 import subprocess
 import time
+import tomllib
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -98,14 +99,15 @@ def run_drive(index: int, master_seed: int, out: Path, jobs: int | None) -> dict
         force=True,
     )
     figures = judge(folder / "map.xodr", sim / "ground_truth.xodr")
+    drive = tomllib.loads((sim / "scenario.toml").read_text(encoding="utf-8"))["drive"]
     return {
         "index": index,
         "scenario": scenario.name,
         "road_seed": scenario.road.seed,
         "km": scenario.road.length_m / 1000,
         "lanes": scenario.road.lanes,
-        "start_lane": scenario.drive.start_lane,
-        "lane_changes": [list(c) for c in scenario.drive.lane_changes],
+        "start_lane": drive["start_lane"],  # as simulated (a cached drive may predate the plan)
+        "lane_changes": drive.get("lane_changes", []),
         "profile": stats.profile,
         "segments": stats.segments,
         "failed": stats.failed,
