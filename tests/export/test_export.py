@@ -11,13 +11,13 @@ from shapely.geometry import LineString, Point
 
 from lidar2xodr.config import ExportConfig, Profile, load_profile
 from lidar2xodr.errors import ConfigError, SegmentError
-from lidar2xodr.evaluation.asam_qc import run_asam_qc
 from lidar2xodr.evaluation.checks import check_continuity, check_links
 from lidar2xodr.export import ExportReport, export_map, plan_fit_settings
 from lidar2xodr.export.fit import fit_plan_view
 from lidar2xodr.geometry import eval_cubics, road_xyz, sample_plan_view
 from lidar2xodr.io.opendrive import opendrive_to_bytes, read_opendrive, write_opendrive
 from lidar2xodr.model.opendrive import OpenDrive, ParamPoly3
+from tests.qc import qc_issues
 
 from .scenario import FRAME, LANE_W, PHI, Scenario, build, truth_xyz, truth_z
 
@@ -61,8 +61,7 @@ def _main_roads(doc: OpenDrive) -> list:  # type: ignore[type-arg]
 
 
 def test_asam_qc_reports_no_errors_and_no_warnings(written: Path) -> None:
-    issues = [i for i in run_asam_qc(written) if i.level in ("error", "warning")]
-    assert issues == []
+    assert qc_issues(written) == []
 
 
 def test_links_resolve_and_joints_are_continuous(
@@ -212,7 +211,7 @@ def test_failed_segment_is_listed_and_bridged(profile: Profile, tmp_path: Path) 
     )
     path = tmp_path / "bridged.xodr"
     write_opendrive(doc, path)
-    assert [i for i in run_asam_qc(path) if i.level in ("error", "warning")] == []
+    assert qc_issues(path) == []
     again = {r.id: r.user_data for r in read_opendrive(path).roads if r.user_data}
     assert again == marked
 

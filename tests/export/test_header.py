@@ -12,10 +12,10 @@ from lxml import etree
 
 from lidar2xodr.config import ExportConfig
 from lidar2xodr.errors import OpenDriveError
-from lidar2xodr.evaluation.asam_qc import run_asam_qc
 from lidar2xodr.export.header import make_header
 from lidar2xodr.io.opendrive import opendrive_to_bytes, read_opendrive, write_opendrive
 from lidar2xodr.model.opendrive import Header, Lane, LaneSection, Line, OpenDrive, Road
+from tests.qc import qc_issues
 
 from .scenario import FRAME
 
@@ -51,7 +51,7 @@ def test_data_quality_is_a_header_element_and_reads_back(tmp_path: Path) -> None
     path = tmp_path / "quality.xodr"
     write_opendrive(doc, path)
     assert read_opendrive(path) == doc
-    assert [i for i in run_asam_qc(path) if i.level in ("error", "warning")] == []
+    assert qc_issues(path) == []
 
 
 def test_make_header_puts_the_accuracy_into_all_four_keys() -> None:

@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 
 from lidar2xodr.config import ExportConfig, Profile, load_profile
-from lidar2xodr.evaluation.asam_qc import run_asam_qc
 from lidar2xodr.evaluation.checks import check_continuity, check_links
 from lidar2xodr.export import export_map
 from lidar2xodr.geometry import lane_borders_t, road_xyz, sample_plan_view
 from lidar2xodr.io.opendrive import write_opendrive
 from lidar2xodr.model.opendrive import OpenDrive, Road
+from tests.qc import qc_issues
 
 from .scenario import FRAME, LANE_W, Scenario, build
 
@@ -69,7 +69,7 @@ def test_ramp_meets_the_inner_border_of_the_lane_it_links(
     assert check_continuity(doc, position_tol_m=1e-5, heading_tol_rad=1e-6) == []
     path = tmp_path / f"{kind}.xodr"
     write_opendrive(doc, path)
-    assert [i for i in run_asam_qc(path) if i.level in ("error", "warning")] == []
+    assert qc_issues(path) == []
 
 
 def test_ramp_off_the_lane_border_fails_the_continuity_check(profile: Profile) -> None:

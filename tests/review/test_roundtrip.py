@@ -31,6 +31,7 @@ from lidar2xodr.io.opendrive import read_opendrive
 from lidar2xodr.model import FloatArray, SegmentStatus
 from lidar2xodr.model.opendrive import OpenDrive
 from lidar2xodr.review.segments_geojson import export_geojson, import_geojson
+from tests.qc import qc_issues
 from tests.review import fixture as fx
 
 MOVED = 1  # the second of four segments: neighbours on both sides
@@ -97,11 +98,11 @@ def test_new_map_is_continuous(maps: tuple[Path, Path, list[str]]) -> None:
 
 
 def test_new_map_passes_the_asam_checker(maps: tuple[Path, Path, list[str]]) -> None:
-    from lidar2xodr.evaluation.asam_qc import QcError, qc_executable, run_asam_qc
+    from lidar2xodr.evaluation.asam_qc import QcError, qc_executable
 
     try:
         qc_executable()
     except QcError as err:
         pytest.skip(str(err))
-    errors = [i for i in run_asam_qc(maps[1]) if i.level == "error"]
+    errors = qc_issues(maps[1], levels=("error",))
     assert errors == []
