@@ -261,6 +261,8 @@ class EvaluationConfig(_Frozen):
     coverage_radius_m: float = 1.0  # IV: samples farther from the reference do not count (paper)
     drivability_step_m: float = 2.0  # IV: drivability check: lane-centre sample spacing along s
     drivability_jump_factor: float = 1.5  # IV: drivability: samples > this x step apart jump
+    baseline_nodes_per_knot: int = 3  # IV: OSM-only baseline spline, a knot every 3 OSM nodes
+    baseline_step_m: float = 0.5  # IV: OSM-only baseline reference point spacing (as III-G)
 
 
 class Config(_Frozen):

@@ -56,7 +56,7 @@ from pathlib import Path
 import numpy as np
 from scipy.interpolate import BSpline, make_lsq_spline
 
-from lidar2xodr.config import Profile
+from lidar2xodr.config import EvaluationConfig, Profile
 from lidar2xodr.errors import InputError, OsmError
 from lidar2xodr.geo import LocalFrame
 from lidar2xodr.io.countries import LEFT_HAND_TRAFFIC
@@ -83,8 +83,9 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-NODES_PER_KNOT = 3  # spline knot spacing in OSM nodes (a cubic spans about 3 node gaps)
-STEP_M = 0.5  # spacing of the reference points, as the extraction's reference_spacing_m
+#: spline knot spacing in OSM nodes and point spacing (config section ``evaluation``)
+NODES_PER_KNOT = EvaluationConfig().baseline_nodes_per_knot
+STEP_M = EvaluationConfig().baseline_step_m
 _PASS_NS = 1_000_000_000  # dummy time per edge: the exporter orders chains by time
 _BAG = "osm-baseline"
 NETCONVERT_ENV = "LIDAR2XODR_NETCONVERT"
