@@ -282,3 +282,20 @@ def road_xyz(road: Road, s_m: ArrayLike, t_m: ArrayLike) -> FloatArray:
     horizontal = t * np.cos(phi)
     z = eval_cubics(road.elevation, s) + t * np.sin(phi)
     return np.stack([x - np.sin(hdg) * horizontal, y + np.cos(hdg) * horizontal, z], axis=-1)
+
+
+# --------------------------------------------------------------------------- polylines
+def end_direction(line_m: FloatArray, *, at_end: bool, points: int) -> FloatArray:
+    """Unit direction (2,) at the start or end of an (N, 2+) polyline, over ``points``
+    points."""
+    span = min(points, len(line_m) - 1)
+    d = line_m[-1, :2] - line_m[-1 - span, :2] if at_end else line_m[span, :2] - line_m[0, :2]
+    return np.asarray(d / max(float(np.hypot(*d)), 1e-12))
+
+
+def lateral_offset_m(line_m: FloatArray, point_m: FloatArray, *, points: int) -> float:
+    """Signed distance (left positive) of ``point_m`` from the end tangent of ``line_m``
+    (its direction over the last ``points`` points): the step at a joint of two lines."""
+    unit = end_direction(line_m, at_end=True, points=points)
+    diff = point_m[:2] - line_m[-1, :2]
+    return float(unit[0] * diff[1] - unit[1] * diff[0])

@@ -33,6 +33,7 @@ from typing import Literal
 import numpy as np
 
 from lidar2xodr.geo import LocalFrame
+from lidar2xodr.geometry import end_direction, lateral_offset_m
 from lidar2xodr.model import (
     FloatArray,
     OsmEdge,
@@ -184,7 +185,7 @@ def _stitch_run(
             nxt = lines[k + 1]
             assert nxt is not None
             line = _append_successor(line, nxt[0], heading_points)
-            offset = _lateral_offset(lines[k], nxt[0], heading_points)  # type: ignore[arg-type]
+            offset = lateral_offset_m(lines[k], nxt[0], points=heading_points)  # type: ignore[arg-type]
             if abs(offset) > flag_m:
                 reason = f"lateral offset {offset:+.2f} m to the next segment {run[k + 1].id}"
                 flags[seg.id].append(reason)
@@ -196,23 +197,9 @@ def _stitch_run(
     return Chain(tuple(pieces))
 
 
-def _end_heading(line: FloatArray, at_end: bool, points: int) -> FloatArray:
-    """Unit direction (2,) at the start or end of a line, over ``points`` points."""
-    span = min(points, len(line) - 1)
-    d = line[-1, :2] - line[-1 - span, :2] if at_end else line[span, :2] - line[0, :2]
-    return np.asarray(d / max(float(np.hypot(*d)), 1e-12))
-
-
-def _lateral_offset(line: FloatArray, point: FloatArray, heading_points: int) -> float:
-    """Signed distance (left positive) of ``point`` from the end tangent of ``line``."""
-    unit = _end_heading(line, at_end=True, points=heading_points)
-    diff = point[:2] - line[-1, :2]
-    return float(unit[0] * diff[1] - unit[1] * diff[0])
-
-
 def _append_successor(line: FloatArray, first_next: FloatArray, heading_points: int) -> FloatArray:
     """Drop points beyond the successor's start, then append it (paper III-H)."""
-    unit = _end_heading(line, at_end=True, points=heading_points)
+    unit = end_direction(line, at_end=True, points=heading_points)
     ahead = (line[:, :2] - first_next[:2]) @ unit >= -1e-6
     keep = line[~ahead] if (~ahead).sum() >= _MIN_POINTS else line[:_MIN_POINTS]
     return np.vstack([keep, first_next[None, :]])
@@ -269,7 +256,9 @@ def _end_pose(
 ) -> tuple[FloatArray, FloatArray]:
     assert line is not None
     point = line[-1] if at_end else line[0]
-    return np.asarray(point, dtype=np.float64), _end_heading(line, at_end, heading_points)
+    return np.asarray(point, dtype=np.float64), end_direction(
+        line, at_end=at_end, points=heading_points
+    )
 
 
 def _osm_pose(

@@ -165,7 +165,6 @@ def reconcile(
             result = results[d.segment_id]
             done = result.quality.get("border_shift", 0) if result is not None else 0
             shifts[d.segment_id] = d.shift + (done if isinstance(done, int) else 0)
-        for d in decisions:
             log.info("%s: the chain moves its lanes by %+d (cost %.1f saved)", d.segment_id,
                      d.shift, d.gain)  # fmt: skip
     chosen = set(retry) | set(shifts)

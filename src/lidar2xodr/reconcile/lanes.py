@@ -41,6 +41,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lidar2xodr.geometry import lateral_offset_m
 from lidar2xodr.model import FloatArray, Segment, SegmentResult, SegmentStatus, segment_runs
 
 
@@ -122,7 +123,9 @@ def _solve(
         cost_zero += float(_pair_costs(part[j - 1], part[j], shifts, params)[zero, zero])
     gain = cost_zero - float(total.min())
     joints = [
-        _lateral_offset(part[j - 1][1].reference_m, part[j][1].reference_m[0], params)
+        lateral_offset_m(
+            part[j - 1][1].reference_m, part[j][1].reference_m[0], points=params.heading_points
+        )
         + (shifts[states[j]] - shifts[states[j - 1]]) * params.lane_width_m
         for j in range(1, len(part))
     ]
@@ -165,17 +168,10 @@ def _pair_costs(
     params: JointLaneParams,
 ) -> FloatArray:
     """(K, K) cost of the joint for every (current shift, next shift)."""
-    offset_m = _lateral_offset(current[1].reference_m, following[1].reference_m[0], params)
+    offset_m = lateral_offset_m(
+        current[1].reference_m, following[1].reference_m[0], points=params.heading_points
+    )
     moved = offset_m + (shifts[None, :] - shifts[:, None]) * params.lane_width_m
     lanes_change = current[0].edge.lanes != following[0].edge.lanes
     cap = params.lane_change_cap if lanes_change else params.joint_cap
     return np.minimum((moved / params.joint_sigma_m) ** 2, cap)
-
-
-def _lateral_offset(line_m: FloatArray, point_m: FloatArray, params: JointLaneParams) -> float:
-    """Signed distance (left positive) of ``point_m`` from the end tangent of ``line_m``."""
-    span = min(params.heading_points, len(line_m) - 1)
-    direction = line_m[-1, :2] - line_m[-1 - span, :2]
-    unit = direction / max(float(np.hypot(*direction)), 1e-12)
-    diff = point_m[:2] - line_m[-1, :2]
-    return float(unit[0] * diff[1] - unit[1] * diff[0])
