@@ -313,6 +313,20 @@ class TrajectoryConfig(_Frozen):
         3  # beyond: Gauss-Newton rounds of the outage closure (heading, scale)
     )
     dead_reckoning_drift: float = 0.0002  # beyond: dead-reckoned drift per metre after the closure
+    lidar_markings: bool = False  # beyond: refine episodes by the paint of consecutive windows
+    marking_window_s: float = 0.3  # beyond: LiDAR frames grouped into windows this long
+    marking_pairs: int = 3  # beyond: each window aligned with its next this many
+    marking_min_range_m: float = 3.0  # beyond: paint from this far ahead of base_link ...
+    marking_max_range_m: float = 40.0  # beyond: ... up to this far (paint returns thin out beyond)
+    marking_max_lateral_m: float = 12.0  # beyond: paint up to this far left and right
+    marking_ground_band_m: float = 0.15  # beyond: road-surface band around the fitted plane
+    marking_bin_m: float = 0.02  # beyond: lateral profile bin
+    marking_smooth_m: float = 0.04  # beyond: lateral profile smoothing (Gaussian sigma)
+    marking_max_shift_m: float = 0.5  # beyond: largest shift searched between two windows
+    marking_min_peak_ratio: float = 2.0  # beyond: the match peak over the mean correlation
+    marking_min_points: int = 60  # beyond: paint points both windows need on their common stretch
+    marking_shift_sigma_m: float = 0.015  # beyond: 1-sigma of one shift (measured on true poses)
+    marking_reference_points: int = 300  # beyond: ... with this many points; fewer: sqrt growth
 
 
 class EvaluationConfig(_Frozen):

@@ -81,3 +81,19 @@ def test_segments_of_an_uncertain_episode_are_flagged(drive: Path, tmp_path: Pat
         )
     ]
     assert sorted(flags) == sorted(driven)
+
+
+def test_the_lidar_refines_the_episode_when_asked(drive: Path, tmp_path: Path) -> None:
+    """``trajectory.lidar_markings``: the conductor hands the episode's LiDAR frames over."""
+    config = load_config()
+    trajectory = config.trajectory.model_copy(update={"lidar_markings": True})
+    store = segment_drive(
+        [drive / "drive"],
+        drive / "map.osm",
+        tmp_path / "ws",
+        config=config.model_copy(update={"trajectory": trajectory}),
+    )
+    [episode] = json.loads((store.path / "pose_episodes.json").read_text(encoding="utf-8"))
+    assert episode["corrected"] is True and episode["lidar_shifts"] > 10
+    [off] = _segment(drive, tmp_path / "off", "corrected")
+    assert off["lidar_shifts"] == 0

@@ -178,7 +178,8 @@ class PoseEpisode:
     1-sigma (NaN unknown); ``min_status``: lowest NavSatStatus (-1 unknown).
     ``corrected``: the poses were replaced by the smoother's; ``max_shift_m``: largest
     horizontal correction; ``estimated_sigma_m``: largest estimated horizontal 1-sigma after
-    it; ``flagged``: that estimate stays above the threshold.
+    it; ``flagged``: that estimate stays above the threshold; ``lidar_shifts``: how many
+    alignments of the road markings between LiDAR windows refined it.
     """
 
     bag: str
@@ -192,6 +193,7 @@ class PoseEpisode:
     max_shift_m: float = 0.0
     estimated_sigma_m: float = float("nan")
     flagged: bool = False
+    lidar_shifts: int = 0
 
     @property
     def duration_s(self) -> float:

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -30,7 +30,7 @@ from typing import Any
 from lidar2xodr.config import Config
 from lidar2xodr.errors import InputError
 from lidar2xodr.geo import trajectory_to_map, with_reported_sigma
-from lidar2xodr.model import PoseEpisode, Segment, SegmentStatus
+from lidar2xodr.model import LidarFrame, PoseEpisode, Segment, SegmentStatus
 from lidar2xodr.pipeline import inputs, stages
 from lidar2xodr.pipeline.executor import Progress, run_segments, with_outcome
 from lidar2xodr.pipeline.exporting import export_workspace
@@ -126,7 +126,11 @@ def segment_drive(
     episodes: list[PoseEpisode] = []
     for bag in read:
         estimate = stages.estimate_poses(
-            trajectory_to_map(bag.trajectory, frame), bag.trajectory, bag.name, config=config
+            trajectory_to_map(bag.trajectory, frame),
+            bag.trajectory,
+            bag.name,
+            config=config,
+            lidar=(_frames_between(bag, topics, calib, config, options), bag.extrinsic),
         )
         poses = with_reported_sigma(estimate.poses, bag.trajectory)
         episodes += estimate.episodes
@@ -176,6 +180,24 @@ def segment_drive(
         "%s: %d segments, %d (re)written, %d kept", workspace, len(segments), len(todo), len(kept)
     )
     return store
+
+
+def _frames_between(
+    bag: inputs.BagPoses,
+    topics: inputs.Topics,
+    calib: Path | None,
+    config: Config,
+    options: inputs.BagOptions,
+) -> Callable[[int, int], Iterator[LidarFrame]]:
+    """The recording's LiDAR frames of a time range, read when the trajectory step asks."""
+
+    def between(start_ns: int, end_ns: int) -> Iterator[LidarFrame]:
+        noise = config.segmentation.livox_noise
+        return inputs.lidar_frames(
+            bag, topics, calib, noise=noise, options=options, between_ns=(start_ns, end_ns)
+        )
+
+    return between
 
 
 def _start_update(

@@ -130,11 +130,14 @@ def lidar_frames(
     *,
     noise: LivoxNoise = "off",
     options: BagOptions = BagOptions(),
+    between_ns: tuple[int, int] | None = None,
 ) -> Iterator[LidarFrame]:
     """The recording's LiDAR frames in time order, read once (only those in its
-    ``span_ns``); Livox tag noise of confidence ``noise`` or more dropped."""
+    ``span_ns``, and with ``between_ns`` (start, end) only those of that bag-time range);
+    Livox tag noise of confidence ``noise`` or more dropped."""
+    start_ns, end_ns = between_ns if between_ns is not None else (None, None)
     with _reader(bag.paths, topics, calib, noise=noise, options=options) as reader:
-        for frame in reader.iter_lidar_frames():
+        for frame in reader.iter_lidar_frames(start_ns, end_ns):
             if bag.span_ns is None or bag.span_ns[0] <= frame.stamp_ns <= bag.span_ns[1]:
                 yield frame
 

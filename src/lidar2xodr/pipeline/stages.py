@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import logging
 from collections import Counter
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import replace
 from pathlib import Path
 
@@ -17,6 +17,7 @@ from lidar2xodr.export.lanelet2 import lanelet_map
 from lidar2xodr.extraction import extract_segment
 from lidar2xodr.geo import LocalFrame
 from lidar2xodr.model import (
+    LidarFrame,
     OsmNetwork,
     PoseSeries,
     Segment,
@@ -24,6 +25,7 @@ from lidar2xodr.model import (
     SegmentResult,
     SegmentStatus,
     Trajectory,
+    Transform,
 )
 from lidar2xodr.model.lanelet2 import LaneletMap
 from lidar2xodr.model.opendrive import OpenDrive
@@ -32,7 +34,12 @@ from lidar2xodr.reconcile.lanes import JointLaneParams, joint_lane_shifts
 from lidar2xodr.reconcile.sanity import implausible_segments
 from lidar2xodr.segmentation.matching import MatchResult, match_trajectory
 from lidar2xodr.segmentation.segments import MatchedDrive, build_segments
-from lidar2xodr.trajectory import TrajectoryEstimate, estimate_trajectory, imu_in_map
+from lidar2xodr.trajectory import (
+    LidarSource,
+    TrajectoryEstimate,
+    estimate_trajectory,
+    imu_in_map,
+)
 
 log = logging.getLogger(__name__)
 
@@ -229,12 +236,23 @@ def lanelet2_map(doc: OpenDrive, *, config: Config) -> LaneletMap:
 
 
 def estimate_poses(
-    poses: PoseSeries, trajectory: Trajectory, bag: str, *, config: Config
+    poses: PoseSeries,
+    trajectory: Trajectory,
+    bag: str,
+    *,
+    config: Config,
+    lidar: tuple[Callable[[int, int], Iterable[LidarFrame]], Transform] | None = None,
 ) -> TrajectoryEstimate:
     """The poses that go into map matching and segmentation (issue 17): ``poses`` (map
     frame, of ``trajectory``) with the degraded GNSS episodes fused with the INS, or as
     read with ``trajectory.poses = "raw"``; the episodes found either way. The IMU samples
-    inside the outages (``trajectory.outage_imu``) dead-reckon through them."""
+    inside the outages (``trajectory.outage_imu``) dead-reckon through them; ``lidar``
+    (frames of a time range, the extrinsic) refines the episodes by the road markings,
+    paint as III-C step 6 sees it."""
+    source = None
+    if lidar is not None:
+        paint = config.extraction.reflectivity_threshold * config.extraction.diffuse_scale
+        source = LidarSource(lidar[0], lidar[1], paint)
     return estimate_trajectory(
         poses,
         trajectory.position_sigma_m,
@@ -243,4 +261,5 @@ def estimate_poses(
         bag=bag,
         params=config.trajectory,
         outage_imu=imu_in_map(trajectory, poses),
+        lidar=source,
     )

@@ -29,6 +29,7 @@ Recipe (:func:`estimate_trajectory`):
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -48,10 +49,24 @@ from lidar2xodr.trajectory.dead_reckoning import (
     dead_reckon,
     imu_in_map,
 )
+from lidar2xodr.trajectory.markings import (
+    LidarSource,
+    MarkingParams,
+    RoadFrame,
+    marking_windows,
+    refine_lateral,
+    window_shifts,
+)
 from lidar2xodr.trajectory.quality import Stretch, degraded_fixes, find_stretches
 from lidar2xodr.trajectory.smoother import SmootherParams, smooth_window
 
-__all__ = ["GRAVITY_MPS2", "TrajectoryEstimate", "estimate_trajectory", "imu_in_map"]
+__all__ = [
+    "GRAVITY_MPS2",
+    "LidarSource",
+    "TrajectoryEstimate",
+    "estimate_trajectory",
+    "imu_in_map",
+]
 
 log = logging.getLogger(__name__)
 
@@ -73,13 +88,15 @@ def estimate_trajectory(
     bag: str,
     params: TrajectoryConfig,
     outage_imu: ImuSamples | None = None,
+    lidar: LidarSource | None = None,
 ) -> TrajectoryEstimate:
     """Episodes of ``poses`` (map frame; ``sigma_m`` (N,) reported horizontal 1-sigma,
     ``status`` (N,) NavSatStatus or None, ``acceleration_mps2`` (N, 3) IMU specific force in
     base_link or None) and, unless ``params.poses == "raw"``, the poses with every degraded
     episode replaced by the GNSS + INS smoother's and every outage bridged: dead-reckoned
     from ``outage_imu`` (the IMU samples inside the gaps, map frame: :func:`imu_in_map`) at
-    their times, or without a sample there by a Hermite curve at the drive's step."""
+    their times, or without a sample there by a Hermite curve at the drive's step; then,
+    with ``lidar``, refined by the road markings it saw (recipe step 6)."""
     degraded = degraded_fixes(sigma_m, status, degraded_sigma_m=params.degraded_sigma_m)
     stretches = find_stretches(
         poses.time_ns,
@@ -149,7 +166,91 @@ def estimate_trajectory(
     if params.poses == "raw" or not (degraded_stretches or outages):
         return TrajectoryEstimate(poses, episodes)
     bridged = _bridge(fused, outages, reckoned) if outages else fused
+    if lidar is not None and params.lidar_markings:
+        sigma_at = _sigma_at(poses.time_ns, sigma_m)
+        bridged, episodes = _with_markings(bridged, episodes, sigma_at, lidar, params)
     return TrajectoryEstimate(bridged, episodes)
+
+
+def _sigma_at(time_ns: IntArray, sigma_m: FloatArray) -> Callable[[IntArray], FloatArray]:
+    """The reported sigma of the fix at or after each time (unknown: an ADMA-class 5 cm)."""
+    known = np.where(np.isfinite(sigma_m), sigma_m, 0.05)
+
+    def at(query_ns: IntArray) -> FloatArray:
+        index = np.clip(np.searchsorted(time_ns, query_ns), 0, len(time_ns) - 1)
+        return np.asarray(known[index], dtype=np.float64)
+
+    return at
+
+
+def _with_markings(
+    poses: PoseSeries,
+    episodes: tuple[PoseEpisode, ...],
+    sigma_at: Callable[[IntArray], FloatArray],
+    lidar: LidarSource,
+    params: TrajectoryConfig,
+) -> tuple[PoseSeries, tuple[PoseEpisode, ...]]:
+    """Recipe step 6 over each corrected episode and ``anchor_s`` of good fixes around it:
+    the good fixes are priors at their reported sigma, the episode's poses together one
+    prior at its estimated sigma (they carry the smoother's or the dead reckoning's shape)."""
+    marking = _marking_params(params, lidar.paint_intensity)
+    position = np.array(poses.position_m, dtype=np.float64, copy=True)
+    anchor_ns = round(params.anchor_s * 1e9)
+    out = []
+    for e in episodes:
+        if not e.corrected:
+            out.append(e)
+            continue
+        start_ns, end_ns = e.start_ns - anchor_ns, e.end_ns + anchor_ns
+        index = np.flatnonzero((poses.time_ns >= start_ns) & (poses.time_ns <= end_ns))
+        window = PoseSeries(poses.time_ns[index], position[index], poses.rotation_xyzw[index])
+        frames = lidar.frames(start_ns, end_ns + 1)
+        shifts = window_shifts(
+            marking_windows(frames, lidar.extrinsic, window, marking),
+            window,
+            RoadFrame(window.position_m),
+            marking,
+        )
+        inside = (window.time_ns >= e.start_ns) & (window.time_ns <= e.end_ns)
+        count = max(int(np.count_nonzero(inside)), 1)
+        sigma = float(e.estimated_sigma_m) if np.isfinite(e.estimated_sigma_m) else 1.0
+        one = max(sigma, 0.01) * float(np.sqrt(count))
+        prior = np.where(inside, one, sigma_at(window.time_ns))
+        refined = refine_lateral(window.time_ns, window.position_m, prior, shifts, marking)
+        change = np.linalg.norm((refined - window.position_m)[:, :2], axis=1)
+        log.info(
+            "%s: GNSS %s at %.1f s refined by %d LiDAR marking alignments (up to %.3f m)",
+            e.bag,
+            e.kind,
+            (e.start_ns - int(poses.time_ns[0])) / 1e9,
+            len(shifts),
+            float(change.max()) if change.size else 0.0,
+        )
+        position[index] = refined
+        out.append(replace(e, lidar_shifts=len(shifts)))
+    return replace(poses, position_m=position), tuple(out)
+
+
+def _marking_params(params: TrajectoryConfig, paint_intensity: float) -> MarkingParams:
+    return MarkingParams(
+        window_s=params.marking_window_s,
+        pair_windows=params.marking_pairs,
+        min_range_m=params.marking_min_range_m,
+        max_range_m=params.marking_max_range_m,
+        max_lateral_m=params.marking_max_lateral_m,
+        ground_band_m=params.marking_ground_band_m,
+        paint_intensity=paint_intensity,
+        profile_bin_m=params.marking_bin_m,
+        profile_smooth_m=params.marking_smooth_m,
+        max_shift_m=params.marking_max_shift_m,
+        min_peak_ratio=params.marking_min_peak_ratio,
+        min_matches=params.marking_min_points,
+        shift_sigma_m=params.marking_shift_sigma_m,
+        reference_points=params.marking_reference_points,
+        huber_sigmas=params.huber_sigmas,
+        iterations=params.irls_iterations,
+        accel_sigma_mps2=params.accel_sigma_mps2,
+    )
 
 
 def _bridge(
