@@ -15,7 +15,9 @@ curve (no IMU sample given) and the dead reckoning from the IMU at its own rate.
    coverage radius and over all points, and the build's real-time factor.
 
 Writes ``benchmarks/results/poses.md``.
-Run: ``python benchmarks/bench_poses.py [--length-km 3] [--skip-build] [--reuse]``.
+Run: ``python benchmarks/bench_poses.py [--length-km 3] [--skip-build] [--reuse]
+[--lidar-markings] [--out FILE]``; ``--lidar-markings`` adds the poses refined by the
+LiDAR's road markings (``trajectory.lidar_markings``, off in ``build`` by default).
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ from lidar2xodr.config import TrajectoryConfig
 from lidar2xodr.geo import LocalFrame, interpolate_poses, trajectory_to_map, yaw_of
 from lidar2xodr.io.bag import DriveReader
 from lidar2xodr.model import ImuSamples
-from lidar2xodr.trajectory import TrajectoryEstimate, estimate_trajectory, imu_in_map
+from lidar2xodr.trajectory import LidarSource, TrajectoryEstimate, estimate_trajectory, imu_in_map
 
 HERE = Path(__file__).resolve().parent
 WORK = HERE / "work" / "poses"
@@ -81,26 +83,32 @@ def simulated(name: str, length_km: float) -> Path:
     return out
 
 
-def pose_figures(sim: Path) -> dict[str, Any]:
+def pose_figures(sim: Path, *, markings: bool = False) -> dict[str, Any]:
     """Pose error of the raw and the corrected poses against the simulator's truth; with
     an outage, corrected both ways: the Hermite bridge (no IMU sample given) and the dead
     reckoning (the conductor's)."""
     params = TrajectoryConfig()
     with DriveReader([sim / "drive"]) as reader:
         trajectory = reader.read_trajectory(outage_gap_s=params.outage_gap_s)
+        extrinsic = reader.extrinsic()
     road = tomllib.loads((sim / "scenario.toml").read_text(encoding="utf-8"))["road"]
     poses = trajectory_to_map(trajectory, LocalFrame(road["lat0_deg"], road["lon0_deg"]))
     imu = imu_in_map(trajectory, poses)
 
-    def run(outage_imu: ImuSamples | None) -> TrajectoryEstimate:
+    def frames(start_ns: int, end_ns: int) -> Any:
+        with DriveReader([sim / "drive"]) as lidar:
+            yield from lidar.iter_lidar_frames(start_ns, end_ns)
+
+    def run(outage_imu: ImuSamples | None, *, markings: bool = False) -> TrajectoryEstimate:
         return estimate_trajectory(
             poses,
             trajectory.position_sigma_m,
             trajectory.fix_status,
             trajectory.acceleration_mps2,
             bag=sim.name,
-            params=params,
+            params=params.model_copy(update={"lidar_markings": markings}),
             outage_imu=outage_imu,
+            lidar=LidarSource(frames, extrinsic, 0.25 * 150.0) if markings else None,
         )
 
     clock = time.perf_counter()
@@ -110,6 +118,8 @@ def pose_figures(sim: Path) -> dict[str, Any]:
     methods = {"corrected": estimate}
     if imu is not None:
         methods = {"hermite": run(None), "dead reckoning": estimate}
+    if markings:  # issue 17: the step's poses refined by the LiDAR's road markings
+        methods["+ LiDAR markings"] = run(imu, markings=True)
     rows: dict[str, Any] = {}
     for name, found in (("raw", estimate), *methods.items()):
         # at the corrected poses' times (outages bridged); the raw poses interpolated there,
@@ -191,12 +201,20 @@ def main() -> None:
     parser.add_argument("--length-km", type=float, default=3.0)
     parser.add_argument("--skip-build", action="store_true")
     parser.add_argument("--reuse", action="store_true", help="Evaluate maps already built.")
+    parser.add_argument(
+        "--lidar-markings",
+        action="store_true",
+        help="Also the poses refined by the LiDAR's road markings (trajectory.lidar_markings).",
+    )
+    parser.add_argument("--out", type=Path, default=HERE / "results" / "poses.md")
     args = parser.parse_args()
     WORK.mkdir(parents=True, exist_ok=True)
     lines = [
         "# Poses that survive bad GNSS (issue 17)",
         "",
-        f"`python benchmarks/bench_poses.py --length-km {args.length_km:g}` at commit "
+        f"`python benchmarks/bench_poses.py --length-km {args.length_km:g}"
+        f"{' --lidar-markings' if args.lidar_markings else ''}"
+        f"{' --skip-build' if args.skip_build else ''}` at commit "
         f"`{_commit()}`; drives simulated with `lidar2xodr simulate --scenario NAME --length-km L` "
         "(default seeds); `curvy_outage_Ns` is `curvy` with no GNSS fix from 10 s for N s "
         "(`GnssParams.outages`; the unaided INS errors of `GnssParams` by default: gyro bias "
@@ -214,7 +232,7 @@ def main() -> None:
     cost: list[str] = []
     for name in DRIVES:
         sim = simulated(name, args.length_km)
-        figures = pose_figures(sim)
+        figures = pose_figures(sim, markings=args.lidar_markings)
         for kind, row in figures["poses"].items():
             lines.append(
                 f"| {name} | {kind} | {row['rmse_m']:.3f} | {row['max_m']:.3f} | "
@@ -270,7 +288,7 @@ def main() -> None:
         "(KISS-ICP) was measured as a relative constraint and left out: "
         "`benchmarks/results/kiss_icp.md`.",
     ]
-    out = HERE / "results" / "poses.md"
+    out = args.out
     out.write_text("\n".join(lines) + "\n", encoding="utf-8")
     print(out.read_text(encoding="utf-8"))
 
