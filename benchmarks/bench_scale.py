@@ -6,7 +6,7 @@ process (``--jobs``, default all cores), timing it from process start to map wri
 taking the peak resident memory of that process and its workers (``ru_maxrss`` of the
 process and of its children). Writes ``benchmarks/results/scale.md`` and a plot of time per
 km and peak memory against km (``scale.png``). Drives are kept in ``benchmarks/work/scale``.
-The simulator makes drives of up to 50 km.
+The simulator makes drives of up to 120 km.
 Run: ``python benchmarks/bench_scale.py [--lengths-km 5 20 50] [--jobs 2]``.
 """
 

@@ -21,7 +21,7 @@ from lidar2xodr.simulation.traffic import TrafficParams
 
 SENSORS = ("mid70", "horizon")
 _MIN_LENGTH_KM = 0.3
-_MAX_LENGTH_KM = 50.0
+_MAX_LENGTH_KM = 120.0
 
 
 def _time_ns(text: str) -> int:
