@@ -6,7 +6,10 @@ each executor in turn: in-process, a process pool of 2, a local Dask cluster of 
 workers (one thread each). Wall time of the stage (best of ``--repeat``), speed-up against
 in-process, and the SHA-256 of every segment result written, which must be the same for all.
 Writes ``benchmarks/results/dask.md``. Run on an idle machine:
-``python benchmarks/bench_dask.py [--scenario gentle] [--length-km 2] [--repeat 2]``.
+``python benchmarks/bench_dask.py [--scenario gentle] [--length-km 2] [--repeat 2]
+[--sim DIR]``; drives are kept in ``benchmarks/work/dask/SCENARIO-Lkm``; ``--sim`` takes
+one simulated already (``benchmarks/work/scale/gentle-50km``: the stage long against the
+executors' start-up). The report gives the length of the drive used.
 """
 
 from __future__ import annotations
@@ -65,10 +68,17 @@ def main() -> None:
     parser.add_argument("--scenario", default="gentle")
     parser.add_argument("--length-km", type=float, default=2.0)
     parser.add_argument("--repeat", type=int, default=2)
+    parser.add_argument(
+        "--sim",
+        type=Path,
+        help="A simulated drive to use (e.g. bench_scale's) instead of one made.",
+    )
     args = parser.parse_args()
     work = HERE / "work" / "dask"
-    sim = work / "sim"
+    sim = args.sim or work / f"{args.scenario}-{args.length_km:g}km"
     if not (sim / "map.osm").exists():
+        if args.sim is not None:
+            raise SystemExit(f"{sim}: no simulated drive there")
         simulate(args.scenario, sim, length_km=args.length_km)
     workspace = segment_drive(
         [sim / "drive"], sim / "map.osm", work / "ws", config=load_config(), force=True
@@ -91,20 +101,28 @@ def _report(args: argparse.Namespace, segments: int, rows: list[tuple[str, float
         ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=False
     ).stdout.strip()
     base = rows[0][1]
+    drive = f"`{args.scenario}` {args.length_km:g} km"
+    command = f"--scenario {args.scenario} --length-km {args.length_km:g}"
+    if args.sim is not None:
+        drive, command = f"`{args.sim.name}`", f"--sim {args.sim}"
     lines = [
         "# Executors on the per-segment stage (`benchmarks/bench_dask.py`)",
         "",
-        f"Commit `{commit}`, {platform.node()}, {os.cpu_count()} cores; `{args.scenario}` "
-        f"{args.length_km:g} km, {segments} segments; extraction of every segment, best of "
-        f"{args.repeat}; `python benchmarks/bench_dask.py --scenario {args.scenario} "
-        f"--length-km {args.length_km:g} --repeat {args.repeat}`.",
+        f"Commit `{commit}`, {platform.node()}, {os.cpu_count()} cores; {drive}, "
+        f"{segments} segments; extraction of every segment, best of {args.repeat}; "
+        f"`python benchmarks/bench_dask.py {command} --repeat {args.repeat}`.",
         "",
         "| executor | stage time (s) | speed-up | results SHA-256 |",
         "| --- | ---: | ---: | --- |",
     ]
     lines += [f"| {n} | {t:.1f} | {base / t:.2f} | `{h[:16]}` |" for n, t, h in rows]
     same = len({h for _, _, h in rows}) == 1
+    dask = {n: t for n, t, _ in rows if n.startswith("Dask")}
     lines += ["", f"Same results from every executor: {'yes' if same else 'NO'}."]
+    if len(dask) == 2:
+        lines += [
+            f"Dask 2 workers against 1: {dask['Dask, 1 worker'] / dask['Dask, 2 workers']:.2f}x."
+        ]
     (HERE / "results" / "dask.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
 
 
