@@ -94,6 +94,30 @@ def judge(xodr: Path, truth: Path, osm: Path) -> dict[str, Any]:
     }
 
 
+def gnss_lateral(sim: Path, window_s: float = 10.0) -> float:
+    """RMS lateral error (m) of the drive's GNSS/INS poses as recorded against the
+    simulator's truth, averaged over ``window_s``: the slow part of the GNSS error, which a
+    map built from those poses inherits (its white noise averages out over the points)."""
+    from lidar2xodr.geo import LocalFrame, trajectory_to_map, yaw_of
+    from lidar2xodr.io.bag import DriveReader
+
+    with DriveReader([sim / "drive"]) as reader:
+        trajectory = reader.read_trajectory()
+    road = tomllib.loads((sim / "scenario.toml").read_text(encoding="utf-8"))["road"]
+    poses = trajectory_to_map(trajectory, LocalFrame(road["lat0_deg"], road["lon0_deg"]))
+    truth = np.load(sim / "ground_truth.npz")
+    index = np.clip(np.searchsorted(truth["gnss_time_ns"], poses.time_ns), 0, None)
+    index = np.minimum(index, len(truth["gnss_time_ns"]) - 1)
+    error = (poses.position_m - truth["ego_position_m"][index])[:, :2]
+    yaw = yaw_of(truth["ego_rotation_xyzw"][index])
+    lateral = -error[:, 0] * np.sin(yaw) + error[:, 1] * np.cos(yaw)
+    rate_hz = 1e9 / float(np.median(np.diff(poses.time_ns)))
+    k = max(1, min(len(lateral), round(window_s * rate_hz)))
+    kernel = np.ones(k)
+    slow = np.convolve(lateral, kernel, "same") / np.convolve(np.ones_like(lateral), kernel, "same")
+    return float(np.sqrt(np.mean(slow**2)))
+
+
 def carla_jumps(xodr: Path) -> float:
     """Waypoint jumps (> 1.5 x the 2 m step) where CARLA's own OpenDRIVE parser walks every
     lane of the map (the ``carla`` wheel, client side); NaN without the wheel, -1 where
@@ -151,6 +175,7 @@ def run_drive(index: int, master_seed: int, out: Path, jobs: int | None) -> dict
         "bridged_m": stats.bridged_length_m,
         "simulate_s": sim_s,
         "build_s": stats.processing_time_s,
+        "gnss_lateral_m": gnss_lateral(sim),
         **figures,
     }
 
@@ -169,6 +194,7 @@ def reexport_drive(row: dict[str, Any], out: Path) -> dict[str, Any]:
         "flagged": len(report.flagged),
         "bridged_m": report.bridged_length_m,
         "export_s": time.perf_counter() - start,
+        "gnss_lateral_m": row.get("gnss_lateral_m", gnss_lateral(folder / "sim")),
         **figures,
     }
 
@@ -176,6 +202,7 @@ def reexport_drive(row: dict[str, Any], out: Path) -> dict[str, Any]:
 def summary(rows: list[dict[str, Any]], commit: str) -> str:
     """The distribution as markdown: per drive, then quantiles, then the floors."""
     keys = (
+        "gnss_lateral_m",
         "rmse_all_m",
         "max_m",
         "over_0_5_m",
@@ -195,7 +222,9 @@ def summary(rows: list[dict[str, Any]], commit: str) -> str:
         "All-points figures: every 0.5 m sample of the reference lines of every road of ours",
         "(junction roads and ramps included) against the exact truth, no 1 m cut, as",
         "`lidar2xodr evaluate` gives them; `lane_border_rmse_m` over all points too;",
-        "`paper_rmse_m` is the paper's protocol (samples within 1 m only).",
+        "`paper_rmse_m` is the paper's protocol (samples within 1 m only); `gnss_lateral_m` is",
+        "the RMS lateral error of the drive's own GNSS/INS poses against the truth, averaged",
+        "over 10 s: the slow part of the GNSS error, which a map built from them inherits.",
         "",
         "| drive | scenario | km | lanes | ego lane | changes | " + " | ".join(keys) + " |",
         "| --- | --- | ---: | ---: | ---: | ---: | " + " | ".join("---:" for _ in keys) + " |",
@@ -220,7 +249,9 @@ def summary(rows: list[dict[str, Any]], commit: str) -> str:
         "",
         f"Floors on the {len(good)} drives with good GNSS: metres more than 0.5 m off "
         f"{sum(r['over_0_5_m'] for r in good):.1f} (floor 0); drives with RMSE over all points "
-        f"above 0.05 m: {sum(r['rmse_all_m'] > 0.05 for r in good)} (floor 0).",
+        f"above 0.05 m: {sum(r['rmse_all_m'] > 0.05 for r in good)} (floor 0), of them "
+        f"{sum(r['rmse_all_m'] > 0.05 and r.get('gnss_lateral_m', 0.0) > 0.05 for r in good)} "
+        "whose own GNSS poses are more than 0.05 m off (`gnss_lateral_m`).",
     ]
     return "\n".join(lines) + "\n"
 
