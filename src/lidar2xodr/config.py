@@ -89,7 +89,7 @@ class SegmentationConfig(_Frozen):
     clock_tolerance_s: float = 1.0  # III-A: a sensor range sticking out less: no partial overlap
     recording_gap_s: float = 2.0  # III-A: bags closer in time are pieces of one recording
     osm_corridor_m: float = 2000.0  # III-B: OSM ways farther from every pose are not read in
-    max_segment_length_m: float = math.inf  # III-B, issue 18: longer edges: sub-segments (opt-in)
+    max_segment_length_m: float = 500.0  # III-B, issue 18: longer edges: sub-segments (inf: none)
     segment_overlap_m: float = 25.0  # III-B, issue 18: a sub-segment's poses beyond each cut
 
 
