@@ -12,7 +12,6 @@ section onto them in one module (:mod:`lidar2xodr.extraction.steps`,
 
 from __future__ import annotations
 
-import math
 import tomllib
 from importlib import resources
 from pathlib import Path

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import logging
 import os
+import time
 import uuid
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
@@ -33,6 +34,9 @@ Progress = Callable[[str, float, float], None]
 
 #: Statuses a resumed run does not redo (``force`` redoes them).
 FINISHED = frozenset({SegmentStatus.DONE, SegmentStatus.FLAGGED, SegmentStatus.MANUAL})
+#: the manifest is written at most this often while outcomes arrive (s): once per outcome,
+#: its rewrite (10 ms for 469 segments) took a core's share from two workers on two cores
+MANIFEST_EVERY_S = 0.5
 
 
 @dataclass(frozen=True, slots=True)
@@ -130,7 +134,14 @@ def _dask_client(
         with client_cls(scheduler) as client:
             yield client
         return
+    import dask
+
+    # Dask's nanny sets MALLOC_TRIM_THRESHOLD_=65536 in its workers: glibc then gives freed
+    # memory back to the system after every large temporary array, and the extraction's
+    # numpy code ran 65 % slower in a worker than in this process (benchmarks/results/dask.md)
+    trim = "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_"
     with (
+        dask.config.set({trim: None}),
         cluster_cls(
             n_workers=workers or 1,
             threads_per_worker=1,
@@ -181,12 +192,14 @@ def run_segments(
 
     Segments already done, flagged or manual are skipped unless ``force`` (resume). A task
     that raises is recorded as failed with the exception text as reason; the run goes on.
-    Only this (parent) process writes the manifest, once per outcome as it arrives, so a
-    run killed at any time resumes where it stopped. Returns the outcomes of the segments
-    run (skipped ones are not included). The workspace may live behind an fsspec URL; the
-    tasks get :attr:`Workspace.location` (the folder or the URL) to open it. In the
-    ``second_pass`` a failure deletes only the segment's second-pass result: the first-pass
-    results stay untouched while the pass runs (other tasks read them).
+    Only this (parent) process writes the manifest: the outcomes that arrived, at most
+    :data:`MANIFEST_EVERY_S` apart and when the run ends or is interrupted, so a run killed
+    at any time resumes where it stopped (a hard kill redoes at most that much work).
+    Returns the outcomes of the segments run (skipped ones are not included). The workspace
+    may live behind an fsspec URL; the tasks get :attr:`Workspace.location` (the folder or
+    the URL) to open it. In the ``second_pass`` a failure deletes only the segment's
+    second-pass result: the first-pass results stay untouched while the pass runs (other
+    tasks read them).
     """
     manifest = workspace.manifest()
     wanted = list(manifest) if segment_ids is None else list(segment_ids)
@@ -204,14 +217,23 @@ def run_segments(
     if not todo:
         return outcomes
     executor = make_executor(jobs=jobs, scheduler=scheduler, dask_workers=dask_workers)
-    for segment_id, result in executor.run(task, workspace.location, todo):
-        outcome = result if isinstance(result, SegmentOutcome) else _failure(segment_id, result)
-        if outcome.status is SegmentStatus.FAILED:
-            workspace.delete_result(segment_id, second_pass_only=second_pass)
-        workspace.update_manifest([with_outcome(manifest[segment_id], outcome)])
-        outcomes[segment_id] = outcome
-        if progress is not None:
-            progress("segments", len(outcomes), len(todo))
+    pending: list[SegmentRecord] = []
+    written_s = time.monotonic()
+    try:
+        for segment_id, result in executor.run(task, workspace.location, todo):
+            outcome = result if isinstance(result, SegmentOutcome) else _failure(segment_id, result)
+            if outcome.status is SegmentStatus.FAILED:
+                workspace.delete_result(segment_id, second_pass_only=second_pass)
+            pending.append(with_outcome(manifest[segment_id], outcome))
+            outcomes[segment_id] = outcome
+            if time.monotonic() - written_s >= MANIFEST_EVERY_S:
+                workspace.update_manifest(pending)
+                pending, written_s = [], time.monotonic()
+            if progress is not None:
+                progress("segments", len(outcomes), len(todo))
+    finally:  # also when interrupted: what arrived is recorded
+        if pending:
+            workspace.update_manifest(pending)
     return outcomes
 
 
