@@ -37,6 +37,10 @@ FINISHED = frozenset({SegmentStatus.DONE, SegmentStatus.FLAGGED, SegmentStatus.M
 #: the manifest is written at most this often while outcomes arrive (s): once per outcome,
 #: its rewrite (10 ms for 469 segments) took a core's share from two workers on two cores
 MANIFEST_EVERY_S = 0.5
+#: segments per Dask task, and the least number of tasks per worker: one task per segment
+#: cost the scheduler, which shares the build machine's cores, 2-5 ms each
+DASK_CHUNK = 8
+DASK_CHUNKS_PER_WORKER = 16
 
 
 @dataclass(frozen=True, slots=True)
@@ -114,16 +118,33 @@ class _Dask:
 
         run = uuid.uuid4().hex[:12]
         with _dask_client(Client, LocalCluster, self._scheduler, self._workers) as client:
+            workers = max(len(client.scheduler_info().get("workers", {})), 1)
             futures = {
-                client.submit(task, workspace, s, pure=False, key=f"segment-{s}-{run}"): s
-                for s in segment_ids
+                client.submit(
+                    run_chunk, task, workspace, chunk, pure=False, key=f"segments-{chunk[0]}-{run}"
+                ): chunk
+                for chunk in _chunks(segment_ids, workers)
             }
             for future in dask_completed(list(futures)):  # type: ignore[no-untyped-call]
                 try:
-                    outcome: SegmentOutcome | Exception = future.result()
-                except Exception as err:  # recorded as the segment's failure
-                    outcome = err
-                yield futures[future], outcome
+                    done: list[tuple[str, SegmentOutcome | Exception]] = future.result()
+                except Exception as err:  # a lost worker: every segment of the chunk failed
+                    done = [(s, err) for s in futures[future]]
+                yield from done
+
+
+def _chunks(segment_ids: Sequence[str], workers: int) -> list[tuple[str, ...]]:
+    """The segments in runs of up to :data:`DASK_CHUNK` consecutive ones, at least
+    :data:`DASK_CHUNKS_PER_WORKER` runs per worker (so the load still balances)."""
+    size = max(1, min(DASK_CHUNK, len(segment_ids) // (DASK_CHUNKS_PER_WORKER * workers)))
+    return [tuple(segment_ids[i : i + size]) for i in range(0, len(segment_ids), size)]
+
+
+def run_chunk(
+    task: SegmentTask, workspace: str, segment_ids: Sequence[str]
+) -> list[tuple[str, SegmentOutcome | Exception]]:
+    """One Dask task: ``task`` on each segment in turn, a raise recorded as its outcome."""
+    return list(_Inline().run(task, workspace, segment_ids))
 
 
 @contextmanager
