@@ -233,3 +233,38 @@ def test_a_drive_added_redoes_the_second_pass_of_its_segments_and_their_neighbou
     assert fresh.second_pass == fresh.segments
     assert (tmp_path / "a.xodr").read_bytes() == (tmp_path / "fresh.xodr").read_bytes()
     assert _records(store) == _records(Workspace.open(tmp_path / "fresh"))
+
+
+def test_build_on_a_workspace_url_writes_the_map_a_folder_gives(
+    drives: Drives, tmp_path: Path
+) -> None:
+    """Issue 18 item 5: ``build --workspace memory://...`` (the CLI takes fsspec URLs; one
+    process, so the memory filesystem is shared). Two drives, so passes wait for each other
+    outside the workspace (in a local temporary folder, removed afterwards)."""
+    import uuid
+
+    import fsspec
+    from click.testing import CliRunner
+
+    from lidar2xodr.cli import main
+
+    names = ("a", "b_weeks_later")
+    drives.map(names)  # the folder build
+    folder_map = drives._base / f"{'+'.join(names)}.xodr"
+    url = f"memory://l2x-{uuid.uuid4().hex}"
+    out = tmp_path / "url.xodr"
+    bags = [str(drives.sim(n) / "drive") for n in names]
+    osm = str(drives.sim("a") / "map.osm")
+    args = ["build", *bags, "--osm", osm, "--out", str(out), "--workspace", url, "--jobs", "1"]
+    result = CliRunner().invoke(main, args, catch_exceptions=False)
+    assert result.exit_code == 0, result.output
+    assert out.read_bytes() == folder_map.read_bytes()
+    fs, root = fsspec.core.url_to_fs(url)
+    names_in = {p[len(root) + 1 :] for p in fs.find(root)}
+    assert "run_stats.json" in names_in and "manifest.json" in names_in
+    assert not [n for n in names_in if ".part" in n or n.endswith(".tmp")]
+    assert (
+        Workspace.open(url).segment_ids()
+        == Workspace.open(folder_map.with_suffix(".ws")).segment_ids()
+    )
+    fs.rm(root, recursive=True)

@@ -26,6 +26,7 @@ from lidar2xodr.cli.options import (
     lanelet2_option,
     out_path,
     pose_topic_options,
+    workspace_location,
 )
 from lidar2xodr.cli.output import (
     ProgressReporter,
@@ -222,7 +223,9 @@ def simulate_cmd(
 @main.command("segment")
 @click.argument("bags", nargs=-1, required=True, type=existing_path)
 @click.option("--osm", "osm_path", required=True, type=existing_path, help="OSM map (.osm/.pbf).")
-@click.option("--workspace", required=True, type=out_path, help="Workspace folder to build.")
+@click.option(
+    "--workspace", required=True, type=workspace_location, help="Workspace folder or URL to build."
+)
 @config_options
 @bag_options
 @click.option("--force", is_flag=True, help="Rebuild even if the workspace is up to date.")
@@ -231,7 +234,7 @@ def segment_cmd(
     *,
     bags: tuple[Path, ...],
     osm_path: Path,
-    workspace: Path,
+    workspace: Path | str,
     profile: str | None,
     config_path: Path | None,
     poses: str | None,
@@ -298,7 +301,11 @@ def segment_plot_cmd(workspace: Path, segment_id: str, out: Path) -> None:
 @click.argument("bags", nargs=-1, required=True, type=existing_path)
 @click.option("--osm", "osm_path", required=True, type=existing_path, help="OSM map (.osm/.pbf).")
 @click.option("--out", required=True, type=out_path, help="OpenDRIVE file to write.")
-@click.option("--workspace", type=out_path, help="Workspace folder (default: OUT.workspace).")
+@click.option(
+    "--workspace",
+    type=workspace_location,
+    help="Workspace folder or fsspec URL (default: OUT.workspace).",
+)
 @config_options
 @executor_options
 @bag_options
@@ -314,7 +321,7 @@ def build_cmd(
     bags: tuple[Path, ...],
     osm_path: Path,
     out: Path,
-    workspace: Path | None,
+    workspace: Path | str | None,
     profile: str | None,
     config_path: Path | None,
     poses: str | None,

@@ -22,8 +22,19 @@ class OutPath(click.Path):
         return path
 
 
+class WorkspaceLocation(OutPath):
+    """A workspace to write: a folder (its parent created) or an fsspec URL
+    (``s3://bucket/ws``, ``memory://ws``), which is left to the workspace to open."""
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        if isinstance(value, str) and "://" in value and not value.startswith("file://"):
+            return value
+        return super().convert(value, param, ctx)
+
+
 existing_path = click.Path(exists=True, path_type=Path)
 out_path = OutPath(dir_okay=True, path_type=Path)
+workspace_location = WorkspaceLocation(dir_okay=True, path_type=Path)
 
 
 #: A click option (or a group of them) applied to a command function.

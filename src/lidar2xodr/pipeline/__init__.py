@@ -62,7 +62,7 @@ log = logging.getLogger(__name__)
 def segment_drive(
     bags: Sequence[Path],
     osm: Path,
-    workspace: Path,
+    workspace: Path | str,
     *,
     config: Config,
     lidar_topic: str | None = None,
@@ -236,7 +236,7 @@ def build(
     osm: Path,
     out: Path,
     *,
-    workspace: Path,
+    workspace: Path | str,
     config: Config,
     jobs: int | None = None,
     scheduler: str | None = None,
@@ -356,7 +356,7 @@ def build(
         extracted=len(extracted),
         second_pass=len(again),
     )
-    write_run_stats(store.path / "run_stats.json", stats)
+    write_run_stats(store, stats)
     return stats
 
 

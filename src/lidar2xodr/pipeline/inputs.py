@@ -213,7 +213,7 @@ def _file_stamp(path: Path) -> list[Any]:
     return [str(path.resolve()), size, mtime_ns]
 
 
-def previous(workspace: Path, stamp: Mapping[str, Any], *, force: bool) -> Workspace | None:
+def previous(workspace: Path | str, stamp: Mapping[str, Any], *, force: bool) -> Workspace | None:
     """The workspace already in ``workspace`` when it can be reused in whole or in part;
     None when there is none or ``force`` rebuilds it.
 
@@ -222,7 +222,7 @@ def previous(workspace: Path, stamp: Mapping[str, Any], *, force: bool) -> Works
     no bag change touches are kept (:func:`kept_segments`). One built from another OSM map,
     config, calibration or topics is only replaced with ``force``.
     """
-    if force or not (workspace / "workspace.json").exists():
+    if force or not Workspace.exists(workspace):
         return None
     existing = Workspace.open(workspace)
     if _without_bags(existing.inputs) != _without_bags(stamp):

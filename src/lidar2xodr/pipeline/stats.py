@@ -184,6 +184,8 @@ def _finite(value: Any) -> Any:
     return value
 
 
-def write_run_stats(path: Path, stats: RunStats) -> None:
-    """``run_stats.json``: sorted keys, atomic."""
-    atomic_write_text(path, json.dumps(stats.as_dict(), indent=2, sort_keys=True) + "\n")
+def write_run_stats(workspace: Workspace, stats: RunStats) -> None:
+    """``run_stats.json`` in the workspace (a folder or behind a URL): sorted keys, atomic."""
+    workspace.write_text(
+        "run_stats.json", json.dumps(stats.as_dict(), indent=2, sort_keys=True) + "\n"
+    )

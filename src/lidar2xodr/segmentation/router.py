@@ -10,6 +10,8 @@ spill file, so memory does not grow with the drive.
 
 from __future__ import annotations
 
+import shutil
+import tempfile
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -82,6 +84,7 @@ class SegmentRouter:
         }
         self._segments = {s.id: s for s in segments}
         self._records: list[SegmentRecord] = []
+        self._spill_dir: Path | None = None
 
     def needs(self, bag: str) -> bool:
         """Whether any pass of any segment lies in the bag (else its LiDAR need not be read)."""
@@ -126,6 +129,8 @@ class SegmentRouter:
         order = {s: i for i, s in enumerate(self._segments)}
         self._records.sort(key=lambda r: order[r.id])
         self._store.update_manifest(self._records)
+        if self._spill_dir is not None and not self._store.is_local:
+            shutil.rmtree(self._spill_dir, ignore_errors=True)
 
     def _route(self, frame: LidarFrame, active: Sequence[_Window], extrinsic: Transform) -> None:
         keep_height, y_base = height_mask(
@@ -161,10 +166,20 @@ class SegmentRouter:
             del self._buffers[window.segment.id]
 
     def _spill(self, segment_id: str, buffer: _Buffer) -> None:
-        path = self._store.path / "segments" / f".{segment_id}.part{len(buffer.spilled)}.npz"
+        path = self._spill_folder() / f".{segment_id}.part{len(buffer.spilled)}.npz"
         write_npz(path, _concatenated(buffer))
         buffer.spilled.append(path)
         buffer.xyz, buffer.intensity, buffer.time_ns, buffer.pass_index = [], [], [], []
+
+    def _spill_folder(self) -> Path:
+        """Where passes wait for the segment's last one: the workspace's segments folder, or
+        a local temporary folder for a workspace behind a URL (removed when finished)."""
+        if self._spill_dir is None:
+            if self._store.is_local:
+                self._spill_dir = self._store.path / "segments"
+            else:
+                self._spill_dir = Path(tempfile.mkdtemp(prefix="lidar2xodr-spill-"))
+        return self._spill_dir
 
     def _write(self, segment: Segment, buffer: _Buffer) -> None:
         parts = [read_npz(p) for p in buffer.spilled]

@@ -207,6 +207,12 @@ class Workspace:
         workspace._network = network
         return workspace
 
+    @staticmethod
+    def exists(path: Path | str) -> bool:
+        """Whether ``path`` (a folder or fsspec URL) holds a workspace."""
+        at = _Location.of(path)
+        return bool(at.fs.exists(at.file("workspace.json")))
+
     @classmethod
     def open(cls, path: Path | str) -> Workspace:
         """The workspace in ``path`` (a folder or fsspec URL); WorkspaceError when it is not
@@ -231,6 +237,11 @@ class Workspace:
         if self._at.local is None:
             raise WorkspaceError(f"{self._at.shown}: not a local folder")
         return self._at.local
+
+    @property
+    def is_local(self) -> bool:
+        """Whether the workspace is a local folder (:attr:`path`), not behind a URL."""
+        return self._at.local is not None
 
     @property
     def location(self) -> str:
@@ -411,6 +422,10 @@ class Workspace:
     def _delete_result_files(self, segment_id: str, stem: str) -> None:
         for suffix in (".json", ".npz"):
             _remove(self._at, self._result_file(segment_id, stem + suffix))
+
+    def write_text(self, name: str, text: str) -> None:
+        """A file of the run's own (``run_stats.json``) in the workspace, written atomically."""
+        _write_text(self._at, name, text)
 
     def write_lane_shifts(self, shifts: Mapping[str, int]) -> None:
         """The lane shifts the joint assignment decided (``reconcile.json``), read by the
