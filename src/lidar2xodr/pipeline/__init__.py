@@ -32,7 +32,7 @@ from lidar2xodr.errors import InputError
 from lidar2xodr.geo import trajectory_to_map, with_reported_sigma
 from lidar2xodr.model import LidarFrame, PoseEpisode, Segment, SegmentStatus
 from lidar2xodr.pipeline import inputs, stages
-from lidar2xodr.pipeline.executor import Progress, run_segments, with_outcome
+from lidar2xodr.pipeline.executor import Progress, executor_session, run_segments, with_outcome
 from lidar2xodr.pipeline.exporting import export_workspace
 from lidar2xodr.pipeline.scenario import write_drive_scenario
 from lidar2xodr.pipeline.stats import RunStats, run_stats, write_pose_episodes, write_run_stats
@@ -266,69 +266,68 @@ def build(
     there): see :func:`export_workspace`."""
     times: dict[str, float] = {}
     clock = time.perf_counter()
-    store = segment_drive(
-        bags,
-        osm,
-        workspace,
-        config=config,
-        lidar_topic=lidar_topic,
-        fix_topic=fix_topic,
-        imu_topic=imu_topic,
-        odom_topic=odom_topic,
-        calib=calib,
-        base_frame=base_frame,
-        lidar_time_offset_s=lidar_time_offset_s,
-        odom_origin=odom_origin,
-        profile_from_osm=profile_from_osm,
-        force=force,
-        progress=progress,
-    )
-    times["segment"], clock = time.perf_counter() - clock, time.perf_counter()
-    extracted = run_segments(
-        store,
-        extract_task,
-        jobs=jobs,
-        scheduler=scheduler,
-        dask_workers=dask_workers,
-        force=force,
-        progress=progress,
-    )
-    total = len(store.segment_ids())
-    log.info(
-        "%s: extracted %d of %d segments, %d reused",
-        workspace,
-        len(extracted),
-        total,
-        total - len(extracted),
-    )
-    retry = _reconcile(store)
-    digests = second_pass_inputs(store, retry)
-    before = store.second_pass_inputs()
-    again = [
-        s
-        for s in retry
-        if force or before.get(s) != digests[s] or not store.has_result(s, second_pass=True)
-    ]
-    if again:
-        log.info("%d segments again with their neighbours: %s", len(again), ", ".join(again))
-        run_segments(
-            store,
-            neighbour_task,
-            again,
-            jobs=jobs,
-            scheduler=scheduler,
-            dask_workers=dask_workers,
-            force=True,
-            second_pass=True,
+    with executor_session(
+        jobs=jobs, scheduler=scheduler, dask_workers=dask_workers, warm=(extract_task.__module__,)
+    ) as executor:
+        store = segment_drive(
+            bags,
+            osm,
+            workspace,
+            config=config,
+            lidar_topic=lidar_topic,
+            fix_topic=fix_topic,
+            imu_topic=imu_topic,
+            odom_topic=odom_topic,
+            calib=calib,
+            base_frame=base_frame,
+            lidar_time_offset_s=lidar_time_offset_s,
+            odom_origin=odom_origin,
+            profile_from_osm=profile_from_osm,
+            force=force,
             progress=progress,
         )
-    if len(again) < len(retry):
-        log.info("%d second-pass results reused", len(retry) - len(again))
-    _drop_second_pass(store, keep=set(retry))
-    after = {s: digests[s] for s in retry if store.has_result(s, second_pass=True)}
-    if after != before:
-        store.write_second_pass_inputs(after)
-    _restore_records(store, run={*extracted, *again})
+        times["segment"], clock = time.perf_counter() - clock, time.perf_counter()
+        extracted = run_segments(
+            store,
+            extract_task,
+            executor=executor,
+            force=force,
+            progress=progress,
+        )
+        total = len(store.segment_ids())
+        log.info(
+            "%s: extracted %d of %d segments, %d reused",
+            workspace,
+            len(extracted),
+            total,
+            total - len(extracted),
+        )
+        retry = _reconcile(store)
+        digests = second_pass_inputs(store, retry)
+        before = store.second_pass_inputs()
+        again = [
+            s
+            for s in retry
+            if force or before.get(s) != digests[s] or not store.has_result(s, second_pass=True)
+        ]
+        if again:
+            log.info("%d segments again with their neighbours: %s", len(again), ", ".join(again))
+            run_segments(
+                store,
+                neighbour_task,
+                again,
+                executor=executor,
+                force=True,
+                second_pass=True,
+                progress=progress,
+            )
+        if len(again) < len(retry):
+            log.info("%d second-pass results reused", len(retry) - len(again))
+        _drop_second_pass(store, keep=set(retry))
+        after = {s: digests[s] for s in retry if store.has_result(s, second_pass=True)}
+        if after != before:
+            store.write_second_pass_inputs(after)
+        _restore_records(store, run={*extracted, *again})
     times["extract"], clock = time.perf_counter() - clock, time.perf_counter()
     report = export_workspace(store, out, allow_partial=allow_partial, lanelet2=lanelet2)
     problems = stages.drivability_problems(out, config=store.config)

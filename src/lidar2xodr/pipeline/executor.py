@@ -12,13 +12,14 @@ by segment id.
 
 from __future__ import annotations
 
+import importlib
 import logging
 import os
 import time
 import uuid
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
-from contextlib import contextmanager
+from contextlib import AbstractContextManager, contextmanager
 from dataclasses import dataclass, field, replace
 from multiprocessing import get_context
 from typing import Any, Protocol
@@ -68,9 +69,19 @@ class Executor(Protocol):
         """(segment id, outcome or the exception it raised), in completion order."""
         ...
 
+    def session(self, warm: Sequence[str] = ()) -> AbstractContextManager[None]:
+        """Keep the workers for every run inside (started at once, ``warm`` imported)."""
+        ...
+
 
 class _Inline:
     """jobs=1: in this process, one segment after the other."""
+
+    @contextmanager
+    def session(self, warm: Sequence[str] = ()) -> Iterator[None]:
+        """Nothing to start: the modules are imported on first use."""
+        del warm
+        yield
 
     def run(
         self, task: SegmentTask, workspace: str, segment_ids: Sequence[str]
@@ -87,20 +98,50 @@ class _Pool:
 
     def __init__(self, jobs: int) -> None:
         self._jobs = jobs
+        self._pool: ProcessPoolExecutor | None = None
+
+    @contextmanager
+    def session(self, warm: Sequence[str] = ()) -> Iterator[None]:
+        """One pool for every run inside: its workers start now and import ``warm``
+        while this process goes on (segmenting), and the second pass reuses them."""
+        with ProcessPoolExecutor(self._jobs, mp_context=get_context("spawn")) as pool:
+            for _ in range(self._jobs):
+                pool.submit(warm_up, tuple(warm))
+            self._pool = pool
+            try:
+                yield
+            finally:
+                self._pool = None
 
     def run(
         self, task: SegmentTask, workspace: str, segment_ids: Sequence[str]
     ) -> Iterator[tuple[str, SegmentOutcome | Exception]]:
+        if self._pool is not None:
+            yield from _on_pool(self._pool, task, workspace, segment_ids)
+            return
         with ProcessPoolExecutor(self._jobs, mp_context=get_context("spawn")) as pool:
-            futures: dict[Future[SegmentOutcome], str] = {
-                pool.submit(task, workspace, s): s for s in segment_ids
-            }
-            try:
-                for future in as_completed(futures):
-                    yield futures[future], _outcome_of(future)
-            finally:
-                for future in futures:
-                    future.cancel()
+            yield from _on_pool(pool, task, workspace, segment_ids)
+
+
+def _on_pool(
+    pool: ProcessPoolExecutor, task: SegmentTask, workspace: str, segment_ids: Sequence[str]
+) -> Iterator[tuple[str, SegmentOutcome | Exception]]:
+    futures: dict[Future[SegmentOutcome], str] = {
+        pool.submit(task, workspace, s): s for s in segment_ids
+    }
+    try:
+        for future in as_completed(futures):
+            yield futures[future], _outcome_of(future)
+    finally:
+        for future in futures:
+            future.cancel()
+
+
+def warm_up(modules: Sequence[str]) -> None:
+    """Import ``modules`` in a worker (a pool's first task: the imports are done before
+    the first segment arrives)."""
+    for name in modules:
+        importlib.import_module(name)
 
 
 class _Dask:
@@ -109,28 +150,58 @@ class _Dask:
     def __init__(self, scheduler: str | None, workers: int | None) -> None:
         self._scheduler = scheduler
         self._workers = workers
+        self._client: Any = None
+
+    @contextmanager
+    def session(self, warm: Sequence[str] = ()) -> Iterator[None]:
+        """One client (and local cluster) for every run inside; ``warm`` imported on every
+        worker while this process goes on."""
+        from distributed import Client, LocalCluster
+
+        with _dask_client(Client, LocalCluster, self._scheduler, self._workers) as client:
+            # one task per worker, held until the session ends (a released future is cancelled)
+            warming = [
+                client.submit(warm_up, tuple(warm), workers=[address], pure=False)
+                for address in client.scheduler_info().get("workers", {})
+            ]
+            self._client = client
+            try:
+                yield
+            finally:
+                self._client = None
+                del warming
 
     def run(
         self, task: SegmentTask, workspace: str, segment_ids: Sequence[str]
     ) -> Iterator[tuple[str, SegmentOutcome | Exception]]:
+        if self._client is not None:
+            yield from self._run_on(self._client, task, workspace, segment_ids)
+            return
         from distributed import Client, LocalCluster
+
+        with _dask_client(Client, LocalCluster, self._scheduler, self._workers) as client:
+            yield from self._run_on(client, task, workspace, segment_ids)
+
+    @staticmethod
+    def _run_on(
+        client: Any, task: SegmentTask, workspace: str, segment_ids: Sequence[str]
+    ) -> Iterator[tuple[str, SegmentOutcome | Exception]]:
         from distributed import as_completed as dask_completed
 
         run = uuid.uuid4().hex[:12]
-        with _dask_client(Client, LocalCluster, self._scheduler, self._workers) as client:
-            workers = max(len(client.scheduler_info().get("workers", {})), 1)
-            futures = {
-                client.submit(
-                    run_chunk, task, workspace, chunk, pure=False, key=f"segments-{chunk[0]}-{run}"
-                ): chunk
-                for chunk in _chunks(segment_ids, workers)
-            }
-            for future in dask_completed(list(futures)):  # type: ignore[no-untyped-call]
-                try:
-                    done: list[tuple[str, SegmentOutcome | Exception]] = future.result()
-                except Exception as err:  # a lost worker: every segment of the chunk failed
-                    done = [(s, err) for s in futures[future]]
-                yield from done
+        workers = max(len(client.scheduler_info().get("workers", {})), 1)
+        futures = {
+            client.submit(
+                run_chunk, task, workspace, chunk, pure=False, key=f"segments-{chunk[0]}-{run}"
+            ): chunk
+            for chunk in _chunks(segment_ids, workers)
+        }
+        for future in dask_completed(list(futures)):  # type: ignore[no-untyped-call]
+            try:
+                done: list[tuple[str, SegmentOutcome | Exception]] = future.result()
+            except Exception as err:  # a lost worker: every segment of the chunk failed
+                done = [(s, err) for s in futures[future]]
+            yield from done
 
 
 def _chunks(segment_ids: Sequence[str], workers: int) -> list[tuple[str, ...]]:
@@ -182,6 +253,22 @@ def _outcome_of(future: Future[SegmentOutcome]) -> SegmentOutcome | Exception:
         return err
 
 
+@contextmanager
+def executor_session(
+    *,
+    jobs: int | None = None,
+    scheduler: str | None = None,
+    dask_workers: int | None = None,
+    warm: Sequence[str] = (),
+) -> Iterator[Executor]:
+    """The executor of :func:`make_executor`, its workers started at once and kept for
+    every :func:`run_segments` inside (``executor=``): they import ``warm`` while the
+    caller goes on, and a second pass does not start them again."""
+    executor = make_executor(jobs=jobs, scheduler=scheduler, dask_workers=dask_workers)
+    with executor.session(warm):
+        yield executor
+
+
 def make_executor(
     *, jobs: int | None = None, scheduler: str | None = None, dask_workers: int | None = None
 ) -> Executor:
@@ -208,6 +295,7 @@ def run_segments(
     force: bool = False,
     second_pass: bool = False,
     progress: Progress | None = None,
+    executor: Executor | None = None,
 ) -> dict[str, SegmentOutcome]:
     """Run ``task`` on segments (default: all) and record every outcome in the manifest.
 
@@ -220,7 +308,8 @@ def run_segments(
     may live behind an fsspec URL; the tasks get :attr:`Workspace.location` (the folder or
     the URL) to open it. In the ``second_pass`` a failure deletes only the segment's
     second-pass result: the first-pass results stay untouched while the pass runs (other
-    tasks read them).
+    tasks read them). ``executor`` (from :func:`executor_session`) replaces the one of
+    ``jobs`` / ``scheduler`` / ``dask_workers``.
     """
     manifest = workspace.manifest()
     wanted = list(manifest) if segment_ids is None else list(segment_ids)
@@ -237,7 +326,8 @@ def run_segments(
     outcomes: dict[str, SegmentOutcome] = {}
     if not todo:
         return outcomes
-    executor = make_executor(jobs=jobs, scheduler=scheduler, dask_workers=dask_workers)
+    if executor is None:
+        executor = make_executor(jobs=jobs, scheduler=scheduler, dask_workers=dask_workers)
     pending: list[SegmentRecord] = []
     written_s = time.monotonic()
     try:
