@@ -165,13 +165,16 @@ def segment_drive(
         extrinsics={b.name: b.extrinsic for b in read},
         params=config.segmentation,
     )
-    for bag in read:
-        if router.needs(bag.name):
-            frames = inputs.lidar_frames(
-                bag, topics, calib, noise=config.segmentation.livox_noise, options=options
-            )
-            router.stream(bag.name, frames, bag.extrinsic, _bag_progress(bag.name, progress))
-    router.finish()
+    try:
+        for bag in read:
+            if router.needs(bag.name):
+                frames = inputs.lidar_frames(
+                    bag, topics, calib, noise=config.segmentation.livox_noise, options=options
+                )
+                router.stream(bag.name, frames, bag.extrinsic, _bag_progress(bag.name, progress))
+        router.finish()
+    finally:
+        router.close()
     if kept:
         records = store.manifest()
         store.write_manifest(records[s.id] for s in segments)

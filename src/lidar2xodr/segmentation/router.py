@@ -129,8 +129,13 @@ class SegmentRouter:
         order = {s: i for i, s in enumerate(self._segments)}
         self._records.sort(key=lambda r: order[r.id])
         self._store.update_manifest(self._records)
+
+    def close(self) -> None:
+        """Remove the local temporary folder of a workspace behind a URL (finished or
+        not); a local workspace's spill files are its own (a resumed run overwrites them)."""
         if self._spill_dir is not None and not self._store.is_local:
             shutil.rmtree(self._spill_dir, ignore_errors=True)
+            self._spill_dir = None
 
     def _route(self, frame: LidarFrame, active: Sequence[_Window], extrinsic: Transform) -> None:
         keep_height, y_base = height_mask(
