@@ -17,9 +17,11 @@ Conventions (ASAM OpenDRIVE 1.7, chapters 7-9):
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
+from scipy.spatial import cKDTree
 
 from lidar2xodr.model import FloatArray, IntArray
 from lidar2xodr.model.opendrive import (
@@ -322,3 +324,35 @@ def lateral_offset_m(line_m: FloatArray, point_m: FloatArray, *, points: int) ->
     unit = end_direction(line_m, at_end=True, points=points)
     diff = point_m[:2] - line_m[-1, :2]
     return float(unit[0] * diff[1] - unit[1] * diff[0])
+
+
+@dataclass(frozen=True, slots=True)
+class Polyline:
+    """A polyline in the map frame with its stations ``s_m``, unit tangents and left normals
+    (horizontal), all (N, ...); points are projected onto it at their nearest vertex."""
+
+    points_m: FloatArray
+    s_m: FloatArray
+    tangent: FloatArray
+    normal: FloatArray
+    tree: cKDTree
+
+    @staticmethod
+    def of(points_m: FloatArray) -> Polyline:
+        """From (N, 2+) points in order."""
+        xy = points_m[:, :2]
+        step = np.hypot(*np.diff(xy, axis=0).T)
+        s = np.concatenate([[0.0], np.cumsum(step)])
+        tangent = np.gradient(xy, axis=0) if len(xy) > 1 else np.array([[1.0, 0.0]])
+        tangent = tangent / np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-12)
+        normal = np.stack([-tangent[:, 1], tangent[:, 0]], axis=1)
+        return Polyline(points_m, s, tangent, normal, cKDTree(xy))
+
+    def station_offset(self, xy_m: FloatArray) -> tuple[FloatArray, FloatArray, IntArray]:
+        """Station s, lateral offset t (left positive) of (M, 2+) points, and the index of
+        the vertex each was projected at."""
+        _, k = self.tree.query(xy_m[:, :2])
+        d = xy_m[:, :2] - self.points_m[k, :2]
+        s = self.s_m[k] + np.einsum("ij,ij->i", d, self.tangent[k])
+        t = np.einsum("ij,ij->i", d, self.normal[k])
+        return s, t, np.asarray(k, dtype=np.int64)

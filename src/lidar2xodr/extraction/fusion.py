@@ -42,6 +42,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.spatial import cKDTree
 
+from lidar2xodr.geometry import Polyline
 from lidar2xodr.model import FloatArray, Pass, SegmentData, SegmentResult, Transform
 
 __all__ = [
@@ -156,38 +157,30 @@ def pass_weight(
 # --------------------------------------------------------------------------- road frame
 @dataclass(frozen=True, slots=True)
 class _Line:
-    """A polyline in the map frame with its stations ``s_m``, unit tangents and left normals
-    (horizontal), all (N, ...)."""
+    """A pass's line (:class:`~lidar2xodr.geometry.Polyline`) with heights: points are
+    projected onto it and moved along it at their nearest vertex."""
 
-    points_m: FloatArray
-    s_m: FloatArray
-    tangent: FloatArray
-    normal: FloatArray
-    tree: cKDTree
+    polyline: Polyline
 
     @staticmethod
     def of(points_m: FloatArray) -> _Line:
-        xy = points_m[:, :2]
-        step = np.hypot(*np.diff(xy, axis=0).T)
-        s = np.concatenate([[0.0], np.cumsum(step)])
-        tangent = np.gradient(xy, axis=0) if len(xy) > 1 else np.array([[1.0, 0.0]])
-        tangent = tangent / np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-12)
-        normal = np.stack([-tangent[:, 1], tangent[:, 0]], axis=1)
-        return _Line(points_m, s, tangent, normal, cKDTree(xy))
+        return _Line(Polyline.of(points_m))
+
+    @property
+    def s_m(self) -> FloatArray:
+        return self.polyline.s_m
 
     def project(self, points_m: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Station s, lateral t (left positive) and height above the line dz of points."""
-        _, k = self.tree.query(points_m[:, :2])
-        d = points_m[:, :2] - self.points_m[k, :2]
-        s = self.s_m[k] + np.einsum("ij,ij->i", d, self.tangent[k])
-        t = np.einsum("ij,ij->i", d, self.normal[k])
-        return s, t, points_m[:, 2] - self.points_m[k, 2]
+        s, t, k = self.polyline.station_offset(points_m)
+        return s, t, points_m[:, 2] - self.polyline.points_m[k, 2]
 
     def moved(self, points_m: FloatArray, offset_m: FloatArray) -> FloatArray:
         """Points moved by -offset (lateral, longitudinal, height) of the nearest station."""
-        _, k = self.tree.query(points_m[:, :2])
+        line = self.polyline
+        _, k = line.tree.query(points_m[:, :2])
         out = points_m.copy()
-        out[:, :2] -= offset_m[0] * self.normal[k] + offset_m[1] * self.tangent[k]
+        out[:, :2] -= offset_m[0] * line.normal[k] + offset_m[1] * line.tangent[k]
         out[:, 2] -= offset_m[2]
         return out
 
@@ -488,9 +481,10 @@ def _fused_line(
     keep = total_w > 0
     mean_t = np.divide(total_t, total_w, out=np.zeros_like(total_t), where=keep)
     mean_z = np.divide(total_z, total_w, out=np.zeros_like(total_z), where=keep)
-    k = np.clip(np.searchsorted(base.s_m, stations, side="right") - 1, 0, len(base.s_m) - 1)
-    foot = base.points_m[k, :2] + base.tangent[k] * (stations - base.s_m[k])[:, None]
-    xy = foot + base.normal[k] * mean_t[:, None]
+    poly = base.polyline
+    k = np.clip(np.searchsorted(poly.s_m, stations, side="right") - 1, 0, len(poly.s_m) - 1)
+    foot = poly.points_m[k, :2] + poly.tangent[k] * (stations - poly.s_m[k])[:, None]
+    xy = foot + poly.normal[k] * mean_t[:, None]
     fused = np.column_stack([xy, mean_z])[keep]
     return fused, _spread(raw_t, cover, keep), _spread(fit_t, cover, keep)
 

@@ -42,9 +42,9 @@ import numpy as np
 from scipy import sparse
 from scipy.ndimage import gaussian_filter1d
 from scipy.sparse.linalg import spsolve
-from scipy.spatial import cKDTree
 
 from lidar2xodr.geo import interpolate_poses
+from lidar2xodr.geometry import Polyline
 from lidar2xodr.model import FloatArray, IntArray, LidarFrame, PoseSeries, Transform, quat_to_matrix
 
 _MIN_SIGMA_M = 1e-3  # a reported sigma of 0 would pin a fix infinitely hard
@@ -95,7 +95,8 @@ class MarkingWindow:
 
 @dataclass(frozen=True, slots=True)
 class Shift:
-    """``n · (e(b_ns) - e(a_ns)) = shift_m`` with ``n`` = ``normal`` (2,), 1-sigma ``sigma_m``."""
+    """``n · (c(b_ns) - c(a_ns)) = shift_m`` for the corrections ``c`` (minus the errors),
+    ``n`` = ``normal`` (2,), 1-sigma ``sigma_m``."""
 
     a_ns: int
     b_ns: int
@@ -180,21 +181,13 @@ class RoadFrame:
 
     def __init__(self, position_m: FloatArray) -> None:
         xy = np.asarray(position_m, dtype=np.float64)[:, :2]
-        step = np.diff(xy, axis=0)
-        keep = np.concatenate([[True], np.linalg.norm(step, axis=1) > 1e-3])
-        self._xy = xy[keep]
-        step = np.diff(self._xy, axis=0)
-        self._s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(step, axis=1))])
-        tangent = np.vstack([step, step[-1:]]) if len(step) else np.array([[1.0, 0.0]])
-        self._tangent = tangent / np.linalg.norm(tangent, axis=1, keepdims=True)
-        self._tree = cKDTree(self._xy)
+        moving = np.concatenate([[True], np.hypot(*np.diff(xy, axis=0).T) > 1e-3])
+        self._line = Polyline.of(xy[moving])  # standstill: repeated points, no tangent
 
     def uv(self, xy_m: FloatArray) -> tuple[FloatArray, FloatArray]:
         """(u, v) of points (M, 2)."""
-        _, k = self._tree.query(xy_m)
-        d = xy_m - self._xy[k]
-        t = self._tangent[k]
-        return t[:, 0] * d[:, 1] - t[:, 1] * d[:, 0], self._s[k] + np.sum(t * d, axis=1)
+        v, u, _ = self._line.station_offset(xy_m)
+        return u, v
 
 
 def lateral_shift(
