@@ -58,7 +58,7 @@ from lidar2xodr.trajectory.markings import (
     window_shifts,
 )
 from lidar2xodr.trajectory.quality import Stretch, degraded_fixes, find_stretches
-from lidar2xodr.trajectory.smoother import SmootherParams, smooth_window
+from lidar2xodr.trajectory.smoother import UNKNOWN_SIGMA_M, SmootherParams, smooth_window
 
 __all__ = [
     "GRAVITY_MPS2",
@@ -173,8 +173,8 @@ def estimate_trajectory(
 
 
 def _sigma_at(time_ns: IntArray, sigma_m: FloatArray) -> Callable[[IntArray], FloatArray]:
-    """The reported sigma of the fix at or after each time (unknown: an ADMA-class 5 cm)."""
-    known = np.where(np.isfinite(sigma_m), sigma_m, 0.05)
+    """The reported sigma of the fix at or after each time (unknown: the smoother's)."""
+    known = np.where(np.isfinite(sigma_m), sigma_m, UNKNOWN_SIGMA_M)
 
     def at(query_ns: IntArray) -> FloatArray:
         index = np.clip(np.searchsorted(time_ns, query_ns), 0, len(time_ns) - 1)
@@ -375,7 +375,7 @@ def _smooth(  # noqa: PLR0917  (the drive's arrays, one window, the outputs)
     good = np.flatnonzero(~distrusted)
     steps = np.min(np.abs(np.arange(index.size)[:, None] - good[None, :]), axis=1)
     anchor = float(np.nanmedian(np.where(distrusted, np.nan, sigma_m[index])))
-    anchor = anchor if np.isfinite(anchor) else 0.05
+    anchor = anchor if np.isfinite(anchor) else UNKNOWN_SIGMA_M
     est = np.sqrt(anchor**2 + steps * params.lateral_sigma_m**2)
     estimated[index] = np.where(np.isnan(estimated[index]), est, np.fmax(estimated[index], est))
 
@@ -406,7 +406,7 @@ def _episode(  # noqa: PLR0917  (one stretch and the drive's arrays)
         step_m = float(np.median(np.linalg.norm(np.diff(poses.position_m, axis=0), axis=1)))
         length = gap_s * step_m / float(np.median(dt_s))
         corrected = params.poses == "corrected"  # bridged
-        good = float(np.nanmedian(sigma_m)) if np.isfinite(sigma_m).any() else 0.05
+        good = float(np.nanmedian(sigma_m)) if np.isfinite(sigma_m).any() else UNKNOWN_SIGMA_M
         if reckoned is not None:
             # the closure takes the drift up to its shape; what it left is spread linearly
             drift = params.dead_reckoning_drift * length / 2

@@ -46,8 +46,7 @@ from scipy.sparse.linalg import spsolve
 from lidar2xodr.geo import interpolate_poses
 from lidar2xodr.geometry import Polyline
 from lidar2xodr.model import FloatArray, IntArray, LidarFrame, PoseSeries, Transform, quat_to_matrix
-
-_MIN_SIGMA_M = 1e-3  # a reported sigma of 0 would pin a fix infinitely hard
+from lidar2xodr.trajectory.smoother import MIN_SIGMA_M
 
 
 @dataclass(frozen=True, slots=True)
@@ -264,7 +263,7 @@ def refine_lateral(
         return np.asarray(position_m, dtype=np.float64).copy()
     smooth, smooth_w = _smoothness_rows(time_ns, params.accel_sigma_mps2)
     lidar, rhs, sigma = _shift_rows(time_ns, shifts)
-    prior_w = np.repeat(1.0 / np.maximum(prior_sigma_m, _MIN_SIGMA_M) ** 2, 2)
+    prior_w = np.repeat(1.0 / np.maximum(prior_sigma_m, MIN_SIGMA_M) ** 2, 2)
     base = sparse.diags(prior_w) + smooth.T @ sparse.diags(smooth_w) @ smooth
     robust = np.ones(len(shifts))
     correction = np.zeros(2 * n)

@@ -30,8 +30,8 @@ from scipy.sparse.linalg import spsolve
 
 from lidar2xodr.model import FloatArray, quat_to_matrix
 
-_MIN_SIGMA_M = 1e-3  # a reported sigma of 0 would pin a fix infinitely hard
-_UNKNOWN_SIGMA_M = 0.05  # NaN (no covariance): an ADMA-class 1-sigma (paper III-A)
+MIN_SIGMA_M = 1e-3  # a reported sigma of 0 would pin a fix infinitely hard
+UNKNOWN_SIGMA_M = 0.05  # NaN (no covariance): an ADMA-class 1-sigma (paper III-A)
 
 
 @dataclass(frozen=True, slots=True)
@@ -66,8 +66,8 @@ def smooth_window(  # noqa: PLR0917  (the window's arrays, all of one length)
         return np.asarray(gnss_m, dtype=np.float64).copy()
     dt_s = np.diff(time_ns).astype(np.float64) / 1e9
     rate_hz = 1.0 / float(np.median(dt_s))
-    sigma = np.where(np.isfinite(sigma_m), sigma_m, _UNKNOWN_SIGMA_M)
-    sigma = np.maximum(sigma, _MIN_SIGMA_M)
+    sigma = np.where(np.isfinite(sigma_m), sigma_m, UNKNOWN_SIGMA_M)
+    sigma = np.maximum(sigma, MIN_SIGMA_M)
     sigma = np.where(distrusted, sigma * np.sqrt(rate_hz * params.correlation_s), sigma)
     axes = quat_to_matrix(rotation_xyzw)
     mid = axes[:-1] + axes[1:]
