@@ -12,9 +12,10 @@ Run: ``python benchmarks/bench_bounded.py [--drives 5:gentle ...] [--bounds 500 
 from __future__ import annotations
 
 import argparse
-import subprocess
 import sys
 from pathlib import Path
+
+from commit import head_commit
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))  # the thinning is the test's (one definition)
@@ -56,9 +57,7 @@ def main() -> None:
             cells.append(f"{ev.rmse_all_m:.3f} / {ev.max_m:.2f} / {ev.length_over_0_5_m:.0f}")
         rows.append(f"| {scenario} | {seed} | {longest_m:.0f} | " + " | ".join(cells) + " |")
         print(rows[-1], flush=True)
-    commit = subprocess.run(
-        ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=False
-    ).stdout.strip()
+    commit = head_commit()
     lines = [
         "# Bounded segments: accuracy on long OSM edges (`benchmarks/bench_bounded.py`)",
         "",

@@ -19,11 +19,11 @@ import hashlib
 import json
 import os
 import platform
-import subprocess
 import time
 from pathlib import Path
 from typing import Any
 
+from commit import head_commit
 from lidar2xodr.config import load_config
 from lidar2xodr.pipeline import segment_drive
 from lidar2xodr.pipeline.executor import run_segments
@@ -97,9 +97,7 @@ def main() -> None:
 
 
 def _report(args: argparse.Namespace, segments: int, rows: list[tuple[str, float, str]]) -> None:
-    commit = subprocess.run(
-        ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=False
-    ).stdout.strip()
+    commit = head_commit()
     base = rows[0][1]
     drive = f"`{args.scenario}` {args.length_km:g} km"
     command = f"--scenario {args.scenario} --length-km {args.length_km:g}"

@@ -18,13 +18,13 @@ from __future__ import annotations
 
 import argparse
 import platform
-import subprocess
 import time
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
+from commit import head_commit
 from lidar2xodr.config import load_config
 from lidar2xodr.evaluation.metrics import evaluate_maps
 from lidar2xodr.io.opendrive import read_opendrive
@@ -144,9 +144,7 @@ def main() -> None:
         for r in run(seed, args.km, args.drives, args.out, reuse=args.reuse_singles)
     ]
     sigma_m = get_scenario("gentle").gnss.bias_sigma_m
-    commit = subprocess.run(
-        ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=False
-    ).stdout.strip()
+    commit = head_commit()
     lines = [
         "# Several drives, one map (`benchmarks/bench_multi.py`)",
         "",

@@ -25,6 +25,8 @@ import sys
 import time
 from pathlib import Path
 
+from commit import head_commit
+
 HERE = Path(__file__).resolve().parent
 LAT0, LON0 = 48.0, 9.0
 STEP_DEG = 0.0005  # ~50 m between the street nodes
@@ -123,9 +125,7 @@ def main() -> None:
 
 
 def _report(rows: list[tuple[float, float, str, dict[str, float]]]) -> None:
-    commit = subprocess.run(
-        ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=False
-    ).stdout.strip()
+    commit = head_commit()
     lines = [
         "# Reading a large OSM extract for one drive (`benchmarks/bench_osm.py`)",
         "",

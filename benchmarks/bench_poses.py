@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from commit import head_commit
 from lidar2xodr.config import TrajectoryConfig
 from lidar2xodr.geo import LocalFrame, interpolate_poses, trajectory_to_map, yaw_of
 from lidar2xodr.io.bag import DriveReader
@@ -185,17 +186,6 @@ def _pick(figures: Any, *keys: str) -> Any:
     return float("nan")
 
 
-def _commit() -> str:
-    result = subprocess.run(
-        ["git", "rev-parse", "--short", "HEAD"],
-        cwd=HERE,
-        capture_output=True,
-        text=True,
-        check=True,
-    )
-    return result.stdout.strip() or "unknown"
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--length-km", type=float, default=3.0)
@@ -215,7 +205,8 @@ def main() -> None:
         f"`python benchmarks/bench_poses.py --length-km {args.length_km:g}"
         f"{' --lidar-markings' if args.lidar_markings else ''}"
         f"{' --skip-build' if args.skip_build else ''}` at commit "
-        f"`{_commit()}`; drives simulated with `lidar2xodr simulate --scenario NAME --length-km L` "
+        f"`{head_commit()}`; drives simulated with "
+        "`lidar2xodr simulate --scenario NAME --length-km L` "
         "(default seeds); `curvy_outage_Ns` is `curvy` with no GNSS fix from 10 s for N s "
         "(`GnssParams.outages`; the unaided INS errors of `GnssParams` by default: gyro bias "
         "0.01 deg/s, heading random walk 0.005 deg/sqrt(s), accelerometer bias 0.01 m/s², "

@@ -22,6 +22,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from commit import head_commit
+
 HERE = Path(__file__).resolve().parent
 
 #: runs ``build`` in this process and prints its peak memory (self and waited-for workers)
@@ -92,9 +94,7 @@ def main() -> None:
 
 
 def _report(args: argparse.Namespace, rows: list[tuple[float, float, dict[str, Any]]]) -> None:
-    commit = subprocess.run(
-        ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=False
-    ).stdout.strip()
+    commit = head_commit()
     lengths = " ".join(f"{km:g}" for km, _, _ in rows)
     lines = [
         "# Cost per km and memory against drive length (`benchmarks/bench_scale.py`)",

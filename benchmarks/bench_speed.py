@@ -23,6 +23,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from commit import head_commit
+
 HERE = Path(__file__).resolve().parent
 
 
@@ -78,9 +80,7 @@ def main() -> None:
             runs = [_build(sim, args.jobs, src) for _ in range(args.repeat)]
             rows.append(_row(sensor, name, runs))
             print(rows[-1], flush=True)
-    commit = subprocess.run(
-        ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=False
-    ).stdout.strip()
+    commit = head_commit()
     before = f" --before {args.before}" if args.before is not None else ""
     lines = [
         "# Whole-pipeline speed (`benchmarks/bench_speed.py`, issue 18 item 1)",

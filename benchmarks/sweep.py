@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import json
 import platform
-import subprocess
 import time
 import tomllib
 from dataclasses import replace
@@ -29,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from commit import head_commit
 from lidar2xodr.config import load_config
 from lidar2xodr.evaluation.metrics import evaluate_maps
 from lidar2xodr.io.opendrive import read_opendrive
@@ -296,9 +296,7 @@ def main() -> None:
         km += row["km"]
         index += 1
     if args.results is not None:
-        commit = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=False
-        ).stdout.strip()
+        commit = head_commit()
         args.results.write_text(summary(rows, commit or "unknown"), encoding="utf-8")
 
 
