@@ -4,8 +4,9 @@ For each ``--drives`` entry (SEED:SCENARIO): simulates the drive (``--length-km`
 OSM way as a mapper draws a long, gently curved motorway (the nodes that keep it within 3 m,
 as ``tests/e2e/test_bounded_segments.py`` does: edges of hundreds of metres to kilometres),
 then builds it with ``segmentation.max_segment_length_m`` = each ``--bounds`` value (``inf``:
-no bound) and compares with the simulator's truth over all points. Writes
-``benchmarks/results/bounded.md``. Drives are kept in ``benchmarks/work/bounded``.
+no bound) and the profile of the OSM country (as ``lidar2xodr build`` does), and compares
+with the simulator's truth over all points. Writes ``benchmarks/results/bounded.md``. Drives
+are kept in ``benchmarks/work/bounded``.
 Run: ``python benchmarks/bench_bounded.py [--drives 5:gentle ...] [--bounds 500 inf]``.
 """
 
@@ -52,7 +53,8 @@ def main() -> None:
             text = f"[segmentation]\nmax_segment_length_m = {float(bound)}\n"
             xodr = base / f"bound-{bound}.xodr"
             build([sim / "drive"], base / "long.osm", xodr, workspace=base / f"bound-{bound}.ws",
-                  config=loads_config(text, where=bound), force=True)  # fmt: skip
+                  config=loads_config(text, where=bound), force=True,
+                  profile_from_osm=True)  # fmt: skip
             ev = evaluate_maps(read_opendrive(xodr), truth)
             cells.append(f"{ev.rmse_all_m:.3f} / {ev.max_m:.2f} / {ev.length_over_0_5_m:.0f}")
         rows.append(f"| {scenario} | {seed} | {longest_m:.0f} | " + " | ".join(cells) + " |")

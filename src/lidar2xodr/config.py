@@ -205,6 +205,8 @@ class ExtractionConfig(_Frozen):
     reference_fit_passes: int = 2  # III-G: passes of the robust local line fit
     reference_outlier_sigmas: float = 3.0  # III-G: residuals beyond this x 1.4826 MAD are dropped
     reference_outlier_floor_m: float = 0.05  # III-G: residuals below this are never dropped
+    reference_max_jump_m: float = 0.4  # III-G: a chain stepping this far off the others is cut
+    reference_jump_reach_m: float = 10.0  # III-G: borders judge a cut chain this far past ends
     off_road_margin_lanes: float = 0.5  # III-G: reference within lanes + this widths of the track
     max_off_road_share: float = 0.5  # III-G: a segment with more of its reference line off fails
     # fusion.py (several passes of one segment, beyond the paper)

@@ -28,10 +28,13 @@ from lidar2xodr.simulation.simulate import simulate
 #: scenario, length (km), seed -> SHA-256 of the map, with jobs=1; recorded on commit
 #: e18ecb2 (issues 15-18 merged; neither changed these maps) with the versions below; the
 #: ramps map again on 5c390f6 (issue 14: a chain's median weighs its members by length, so
-#: one segment drops a 0.4 m blob 1.1 m beside a 0.9 m marking; the map moves < 0.1 mm).
+#: one segment drops a 0.4 m blob 1.1 m beside a 0.9 m marking; the map moves < 0.1 mm);
+#: both again on the commit "Extraction: a border chain's members beyond a jump ..." (issue
+#: 14: the reference line leaves out chain members past a jump off their line; RMSE over all
+#: points unchanged to the millimetre, the header bounds move by up to 17 mm).
 EXPECTED = {
-    ("worn_busy", 0.5, 21): "793eab0a91e44fd4965b836ed4b7949aafa75fbe28128c742bfd417204086cac",
-    ("ramps", 0.7, 22): "cb3fd10b62b8d907ab843c9eff00869d20865f6246292060edda3b4e72ae10d4",
+    ("worn_busy", 0.5, 21): "b153807bb78788019f6c2aa511ba23b2fb3f47bc2255fe22ae6a63e2855bad0d",
+    ("ramps", 0.7, 22): "da4602bf27052c6d26391c61d30c057d20769ab4619677bf2adce71a20579759",
 }
 #: the libraries whose floats (or serialisation) the map depends on, as they were then: a
 #: new release of one moves the last digits of a map, so with others the hashes say nothing

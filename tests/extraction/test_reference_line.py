@@ -14,6 +14,7 @@ from lidar2xodr.extraction.reference_line import (
     on_the_driven_road,
     robust_local_fit,
     weighted_median,
+    without_jumps,
 )
 from lidar2xodr.model import Marking
 
@@ -120,3 +121,82 @@ def test_weighted_median() -> None:
     assert weighted_median(v, np.ones(4)) == pytest.approx(np.median(v))
     assert weighted_median(v[:3], np.ones(3)) == pytest.approx(0.5)
     assert weighted_median(v, np.array([0.1, 0.1, 6.0, 0.1])) == pytest.approx(0.5)
+
+
+# --------------------------------------------------------------------------- jumps (issue 14)
+_WIDTHS = np.array([3.66, 3.66, 3.66])
+
+
+def _track(lateral_m: object = 0.0) -> np.ndarray:
+    """The vehicle's positions every metre along x, at ``lateral_m`` (a function of x)."""
+    x = np.arange(-30.0, 200.0, 1.0)
+    y = lateral_m(x) if callable(lateral_m) else np.full_like(x, float(lateral_m))  # type: ignore[arg-type]
+    return np.stack([x, y, np.zeros_like(x)], axis=1)
+
+
+_Kept = tuple[tuple[tuple[int, ...], ...], tuple[int | None, ...]]
+
+
+def _jumps(
+    markings: list[Marking], chains: list[list[int]], borders: list[int | None], track: np.ndarray
+) -> _Kept:
+    return without_jumps(
+        markings=markings,
+        chains=chains,
+        stripe_borders=borders,
+        lane_widths_m=_WIDTHS,
+        track_m=track,
+        max_jump_m=PARAMS.reference_max_jump_m,
+        reach_m=PARAMS.reference_jump_reach_m,
+    )
+
+
+def _edge_into_clutter() -> tuple[list[Marking], list[list[int]], list[int | None]]:
+    """US drive 22 of the 100 km sweep, segment e17: the left edge line's chain (border 0,
+    1.83 m left of the vehicle) runs on into blobs 0.9-2 m beside the line for its last
+    40 m; the dashed line of border 1 (1.83 m right) goes on straight; a two-member edge
+    chain at the end has one member on the line and one 1 m off."""
+    edge = [_marking(6.0 * k, 1.83, 6.0) for k in range(16)]
+    clutter = [_marking(100.0 + 7.0 * k, 2.7 + 0.25 * k, 3.0) for k in range(5)]
+    dashes = [_marking(12.0 * k, -1.83, 3.0) for k in range(13)]
+    pair = [_marking(141.0, 1.85, 3.0), _marking(153.0, 2.85, 3.0)]
+    markings = edge + clutter + dashes + pair
+    n_edge = len(edge) + len(clutter)
+    chains = [
+        list(range(n_edge)),
+        list(range(n_edge, n_edge + len(dashes))),
+        [len(markings) - 2, len(markings) - 1],
+    ]
+    return markings, chains, [0, 1, 0]
+
+
+def test_an_edge_chain_that_jumps_into_the_clutter_loses_what_follows_the_jump() -> None:
+    markings, chains, borders = _edge_into_clutter()
+    kept, kept_borders = _jumps(markings, chains, borders, _track())
+    assert kept[0] == tuple(range(16))  # the edge line up to the jump, not the blobs
+    assert kept[1] == tuple(chains[1])  # the dashed line that went on straight
+    assert kept[2] == (chains[2][0],)  # of the pair, the member on the line
+    assert kept_borders == (0, 1, 0)
+
+
+def test_a_lane_change_moves_every_chain_and_cuts_none() -> None:
+    """The vehicle moves one lane left over 60 m: every border steps right alike, even
+    where a step between two dashes, 0.73 m, is larger than the jump limit."""
+    markings, _, _ = _edge_into_clutter()
+    markings = markings[:16] + markings[21:34]  # edge line and dashes, no clutter
+    chains = [list(range(16)), list(range(16, 29))]
+
+    def lateral(x: np.ndarray) -> np.ndarray:
+        return np.asarray(3.66 * np.clip((x - 40.0) / 60.0, 0.0, 1.0))
+
+    assert _jumps(markings, chains, [0, 1], _track(lateral)) == (
+        tuple(tuple(c) for c in chains),
+        (0, 1),
+    )
+
+
+def test_a_lone_chain_is_never_cut() -> None:
+    """With no other border beside it, a step cannot be told from the vehicle's motion."""
+    markings, chains, _ = _edge_into_clutter()
+    kept, _ = _jumps(markings, [chains[0]], [0], _track())
+    assert kept == (tuple(chains[0]),)

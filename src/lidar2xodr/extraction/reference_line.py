@@ -25,6 +25,7 @@ from lidar2xodr.errors import SegmentError
 from lidar2xodr.extraction.ground import GroundPlanes
 from lidar2xodr.extraction.guide import Guide
 from lidar2xodr.extraction.linking import markings_centres
+from lidar2xodr.geometry import Polyline
 from lidar2xodr.model import FloatArray, Marking, Pass, PoseSeries, Transform
 
 log = logging.getLogger(__name__)
@@ -195,6 +196,157 @@ def _on_their_line(
         keep = np.abs(t - weighted_median(t, lengths)) <= max_off_m
         used.extend((i, border) for i, k in zip(chain, keep, strict=True) if k)
     return used
+
+
+def without_jumps(
+    *,
+    markings: Sequence[Marking],
+    chains: Sequence[Sequence[int]],
+    stripe_borders: Sequence[int | None],
+    lane_widths_m: FloatArray,
+    track_m: FloatArray,
+    max_jump_m: float,
+    reach_m: float,
+) -> tuple[tuple[tuple[int, ...], ...], tuple[int | None, ...]]:
+    """The chains without their members on the wrong side of a jump (:func:`_jumped_off`)
+    and their borders (None for a chain left with no member), for the guide and the line.
+
+    ``lane_widths_m``: (n,) the widths to use (:func:`lane_widths`); ``track_m``: (P, 3)
+    the vehicle's positions in time order (segment frame).
+    """
+    off: set[int] = set()
+    if len(track_m) >= 2:
+        off = _jumped_off(
+            markings=markings,
+            chains=chains,
+            stripe_borders=stripe_borders,
+            to_ref_m=offsets_to_reference(lane_widths_m),
+            track_m=track_m,
+            max_jump_m=max_jump_m,
+            reach_m=reach_m,
+        )
+    kept = [tuple(i for i in chain if i not in off) for chain in chains]
+    return (
+        tuple(k if k else tuple(c) for k, c in zip(kept, chains, strict=True)),
+        tuple(b if k else None for k, b in zip(kept, stripe_borders, strict=True)),
+    )
+
+
+def _jumped_off(
+    *,
+    markings: Sequence[Marking],
+    chains: Sequence[Sequence[int]],
+    stripe_borders: Sequence[int | None],
+    to_ref_m: FloatArray,
+    track_m: FloatArray,
+    max_jump_m: float,
+    reach_m: float,
+) -> set[int]:
+    """Markings of matched chains on the wrong side of a lateral jump off their line (issue
+    14).
+
+    A chain along an edge line can be linked on into the verge clutter beside it (US drive
+    22 of the 100 km sweep: the left edge line's chain left the line for blobs 0.9-2 m
+    beside it for its last 40 m, and the reference line followed them 0.7 m off). The guide
+    bends with such a chain, so it cannot show the jump; the vehicle's track can. Offsets
+    are measured from the track (P, 3, time order); the track's own lateral motion (lane
+    keeping, lane changes) moves every border alike.
+
+    - *Cut*: between two consecutive members of a chain, a step of more than ``max_jump_m``
+      that differs by more than ``max_jump_m`` from the step of every other matched chain
+      over the same stretch (the chain that moved against the others, not the ones that
+      stayed; a chain ending within ``reach_m`` counts as going on as it ends). Where no
+      other chain reaches the stretch nothing is cut: a lone line cannot be told from the
+      vehicle's own motion.
+    - *Keep*: each part of a cut chain whose reference offset (its offset plus its
+      border's ``to_ref_m``) is within ``max_jump_m`` of that of the chains without a cut
+      that reach it; a part none reaches is kept only when it has the most paint of its
+      chain.
+      The markings of the other parts are returned.
+    """
+    track = Polyline.of(track_m)
+    members: list[_Member] = []
+    for chain, border in zip(chains, stripe_borders, strict=True):
+        if border is None or len(chain) < 2:
+            continue
+        s, t, _ = track.station_offset(markings_centres(markings, chain))
+        order = np.argsort(s, kind="stable")
+        ref = t[order] + float(to_ref_m[border])
+        members.append(_Member(s[order], t[order], ref, [chain[k] for k in order]))
+    cuts = [_cuts(k, members, max_jump_m=max_jump_m, reach_m=reach_m) for k in range(len(members))]
+    whole = [m for m, c in zip(members, cuts, strict=True) if not c]
+    off: set[int] = set()
+    for member, at in zip(members, cuts, strict=True):
+        if not at:
+            continue
+        parts = np.split(np.arange(len(member.s_m)), at)
+        paint = [sum(markings[member.ids[q]].length_m for q in part) for part in parts]
+        for p, part in enumerate(parts):
+            near = _others_reference(whole, member.s_m[part], reach_m=reach_m)
+            agrees = (
+                abs(float(np.median(member.ref_m[part])) - near) <= max_jump_m
+                if np.isfinite(near)
+                else p == int(np.argmax(paint))
+            )
+            if not agrees:
+                off.update(member.ids[q] for q in part)
+    return off
+
+
+def _cuts(k: int, members: Sequence[_Member], *, max_jump_m: float, reach_m: float) -> list[int]:
+    """Where chain ``k`` jumps (:func:`_jumped_off`): the index of each first member after."""
+    others = [m for j, m in enumerate(members) if j != k]
+    s, t = members[k].s_m, members[k].t_m
+    return [
+        q + 1
+        for q in range(len(s) - 1)
+        if _jumped(
+            t[q + 1] - t[q], _other_steps(others, s[q], s[q + 1], reach_m=reach_m), max_jump_m
+        )
+    ]
+
+
+@dataclass(frozen=True, slots=True)
+class _Member:
+    """A matched chain seen from the track: stations, offsets and reference offsets (m) of
+    its members in station order, and their marking ids."""
+
+    s_m: FloatArray
+    t_m: FloatArray
+    ref_m: FloatArray
+    ids: list[int]
+
+
+def _others_reference(others: Sequence[_Member], s_m: FloatArray, *, reach_m: float) -> float:
+    """Median reference offset of the other chains at the stations ``s_m`` they reach (within
+    ``reach_m`` of their ends; NaN where none does)."""
+    values = [
+        np.interp(s_m[inside], o.s_m, o.ref_m)
+        for o in others
+        if (inside := (s_m >= o.s_m[0] - reach_m) & (s_m <= o.s_m[-1] + reach_m)).any()
+    ]
+    return float(np.median(np.concatenate(values))) if values else np.nan
+
+
+def _jumped(step_m: float, other_steps_m: Sequence[float], max_jump_m: float) -> bool:
+    """A step off the track that no other covering chain made (:func:`_jumped_off`)."""
+    return (
+        abs(step_m) > max_jump_m
+        and len(other_steps_m) > 0
+        and min(abs(step_m - o) for o in other_steps_m) > max_jump_m
+    )
+
+
+def _other_steps(
+    others: Sequence[_Member], s0_m: float, s1_m: float, *, reach_m: float
+) -> list[float]:
+    """Lateral steps (m) from ``s0_m`` to ``s1_m`` of the chains reaching both (within
+    ``reach_m`` of their ends, where they are taken as going on as they end)."""
+    return [
+        float(np.interp(s1_m, o.s_m, o.t_m) - np.interp(s0_m, o.s_m, o.t_m))
+        for o in others
+        if o.s_m[0] - reach_m <= s0_m and o.s_m[-1] + reach_m >= s1_m
+    ]
 
 
 def weighted_median(values: FloatArray, weights: FloatArray) -> float:

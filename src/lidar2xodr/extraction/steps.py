@@ -44,6 +44,7 @@ from lidar2xodr.extraction.reference_line import (
     driven_span,
     lane_widths,
     on_the_driven_road,
+    without_jumps,
 )
 from lidar2xodr.extraction.refinement import refine_chains
 from lidar2xodr.model import (
@@ -352,7 +353,8 @@ def reference_line(
     params: ExtractionConfig,
 ) -> tuple[FloatArray, ReferenceLine]:
     """Step 8c: the measured lane widths (n,) (NaN where unseen) and the dense reference
-    line (:mod:`.reference_line`), placed on the guide rebuilt from the matched stripes."""
+    line (:mod:`.reference_line`), placed on the guide rebuilt from the matched stripes,
+    without the members of a chain beyond a jump off its line (:func:`without_jumps`)."""
     measured, widths = lane_widths(
         first,
         markings=found,
@@ -363,12 +365,21 @@ def reference_line(
         max_gap_m=params.lane_width_max_gap_m,
         tolerance=params.lane_width_tolerance,
     )
+    chains, borders = without_jumps(
+        markings=found,
+        chains=chains,
+        stripe_borders=match.stripe_borders,
+        lane_widths_m=widths,
+        track_m=track[0],
+        max_jump_m=params.reference_max_jump_m,
+        reach_m=params.reference_jump_reach_m,
+    )
     # The first guide had to be built from every marking; the reference line is placed on
     # the guide rebuilt from the matched stripes (free of stray markings at the segment start).
     final = matched_guide(
         markings=found,
         chains=chains,
-        stripe_borders=match.stripe_borders,
+        stripe_borders=borders,
         fallback=first,
         bin_m=params.guide_bin_m,
         max_deviation_rad=params.guide_max_deviation_rad,
@@ -388,7 +399,7 @@ def reference_line(
         final,
         markings=found,
         chains=chains,
-        stripe_borders=match.stripe_borders,
+        stripe_borders=borders,
         lane_widths_m=widths,
         planes=planes,
         span_m=span,
