@@ -13,6 +13,9 @@ the distribution goes to ``--results`` (markdown, with the commit it ran on).
 ``--reexport`` judges the drives of an earlier sweep in ``--out`` again after exporting each
 workspace anew with the current code (no simulation, no extraction): for changes of the
 reconcile and export steps alone. The rows go to ``OUT/drives-reexport.jsonl``.
+``--scenarios`` restricts the drives to some scenarios (in turn); ``--osm-noise-m LO HI``
+draws the OSM nodes' error from that range instead of 1-3 m (``0 0.5``: OSM within 0.5 m of
+the truth, where the ramp floor of issue 14 applies).
 """
 
 from __future__ import annotations
@@ -44,15 +47,25 @@ GOOD_GNSS = frozenset(SCENARIOS) - {"degraded_gnss"}
 STEP_M = 0.5
 
 
-def drive_plan(index: int, master_seed: int) -> Scenario:
-    """The ``index``-th drive of the sweep: a scenario varied by its own random draws."""
+def drive_plan(
+    index: int,
+    master_seed: int,
+    *,
+    scenarios: tuple[str, ...] = SCENARIOS,
+    osm_noise_m: tuple[float, float] | None = None,
+) -> Scenario:
+    """The ``index``-th drive of the sweep: a scenario varied by its own random draws (the
+    scenarios in turn; ``osm_noise_m``: the OSM nodes' error range instead of the
+    simulator's 1-3 m)."""
     rng = np.random.default_rng([master_seed, index])
-    name = SCENARIOS[index % len(SCENARIOS)]
+    name = scenarios[index % len(scenarios)]
     length_km = float(np.round(rng.uniform(3.0, 5.0), 1))
     base = get_scenario(name, seed=int(rng.integers(1, 1_000_000)), length_km=length_km)
     road = base.road
     if name == "worn_busy":
         road = replace(road, lanes=int(rng.integers(3, 5)))
+    if osm_noise_m is not None:
+        road = replace(road, osm_noise_m=osm_noise_m)
     lanes = road.lanes - (1 if name == "ramps" else 0)  # its lane drop takes the right lane
     start = int(rng.integers(1, lanes + 1))
     changes = []
@@ -139,8 +152,11 @@ def carla_jumps(xodr: Path) -> float:
     )
 
 
-def run_drive(index: int, master_seed: int, out: Path, jobs: int | None) -> dict[str, Any]:
-    scenario = drive_plan(index, master_seed)
+def run_drive(
+    index: int, master_seed: int, out: Path, jobs: int | None, args: argparse.Namespace
+) -> dict[str, Any]:
+    noise = (args.osm_noise_m[0], args.osm_noise_m[1]) if args.osm_noise_m else None
+    scenario = drive_plan(index, master_seed, scenarios=tuple(args.scenarios), osm_noise_m=noise)
     folder = out / f"drive{index:03d}-{scenario.name}"
     sim = folder / "sim"
     start = time.perf_counter()
@@ -199,8 +215,9 @@ def reexport_drive(row: dict[str, Any], out: Path) -> dict[str, Any]:
     }
 
 
-def summary(rows: list[dict[str, Any]], commit: str) -> str:
-    """The distribution as markdown: per drive, then quantiles, then the floors."""
+def summary(rows: list[dict[str, Any]], commit: str, options: str = "") -> str:
+    """The distribution as markdown: per drive, then quantiles, then the floors
+    (``options``: the sweep's command-line options, said in the header)."""
     keys = (
         "gnss_lateral_m",
         "rmse_all_m",
@@ -218,7 +235,8 @@ def summary(rows: list[dict[str, Any]], commit: str) -> str:
         "# Seed sweep (issue 14 item 6)",
         "",
         f"Commit `{commit}`, {platform.machine()}, {len(rows)} drives, "
-        f"{sum(r['km'] for r in rows):.1f} km; `python benchmarks/sweep.py` (see its docstring).",
+        f"{sum(r['km'] for r in rows):.1f} km; `python benchmarks/sweep.py{options}` (see its "
+        "docstring).",
         "All-points figures: every 0.5 m sample of the reference lines of every road of ours",
         "(junction roads and ramps included) against the exact truth, no 1 m cut, as",
         "`lidar2xodr evaluate` gives them; `lane_border_rmse_m` over all points too;",
@@ -266,6 +284,15 @@ def main() -> None:
     parser.add_argument(
         "--reexport", action="store_true", help="Export the drives in --out again and judge them."
     )
+    parser.add_argument(
+        "--scenarios", nargs="+", default=list(SCENARIOS), choices=SCENARIOS,
+        help="Scenarios the drives take in turn (default: all).",
+    )  # fmt: skip
+    parser.add_argument(
+        "--osm-noise-m", nargs=2, type=float, metavar=("LO", "HI"),
+        help="OSM node error range (m) instead of the simulator's 1-3 m (e.g. 0 0.5: OSM "
+        "within 0.5 m of the truth, the issue 14 ramp floor).",
+    )  # fmt: skip
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     log_path = args.out / "drives.jsonl"
@@ -284,7 +311,7 @@ def main() -> None:
             with (args.out / "drives-reexport.jsonl").open("a", encoding="utf-8") as log:
                 log.write(json.dumps(row) + "\n")
         elif row is None:
-            row = run_drive(index, args.seed, args.out, args.jobs)
+            row = run_drive(index, args.seed, args.out, args.jobs, args)
             with log_path.open("a", encoding="utf-8") as log:
                 log.write(json.dumps(row) + "\n")
         print(
@@ -297,7 +324,12 @@ def main() -> None:
         index += 1
     if args.results is not None:
         commit = head_commit()
-        args.results.write_text(summary(rows, commit or "unknown"), encoding="utf-8")
+        options = f" --km {args.km:g} --seed {args.seed}"
+        if tuple(args.scenarios) != SCENARIOS:
+            options += " --scenarios " + " ".join(args.scenarios)
+        if args.osm_noise_m:
+            options += " --osm-noise-m {:g} {:g}".format(*args.osm_noise_m)
+        args.results.write_text(summary(rows, commit or "unknown", options), encoding="utf-8")
 
 
 if __name__ == "__main__":

@@ -280,9 +280,12 @@ class ExportConfig(_Frozen):
     aux_lane_taper_m: float = 60.0  # beyond the paper: III-H RAA taper of an exit/entry lane
     aux_lane_max_gap_m: float = 50.0  # beyond the paper: III-H longest gap in its edge line
     aux_lane_min_points: int = 10  # beyond the paper: III-H fewer edge line points: no lane
-    ramp_knot_spacing_m: float = 40.0  # beyond the paper: III-H ramp path curvature knots
-    ramp_osm_sigma_m: float = 2.0  # beyond the paper: III-H OSM link way node noise (imagery)
-    ramp_curvature_change_sigma_per_m: float = 0.003  # beyond the paper: III-H prior per knot
+    ramp_knot_spacing_m: float = 20.0  # beyond the paper: III-H ramp path curvature knots
+    ramp_osm_sigma_m: float = 2.0  # beyond the paper: III-H link node noise where not measured
+    ramp_osm_sigma_floor_m: float = 0.1  # beyond the paper: III-H measured node noise at least
+    ramp_osm_sigma_min_nodes: int = 5  # beyond the paper: III-H fewer nodes measured: the above
+    ramp_osm_max_offset_m: float = 5.0  # beyond the paper: III-H nodes farther off: another road
+    ramp_curvature_change_sigma_per_m: float = 0.0015  # beyond the paper: III-H prior per knot
     min_converted_share: float = 0.5  # beyond the paper: less of the drive converted: map unwritten
 
 

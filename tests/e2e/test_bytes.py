@@ -29,12 +29,13 @@ from lidar2xodr.simulation.simulate import simulate
 #: e18ecb2 (issues 15-18 merged; neither changed these maps) with the versions below; the
 #: ramps map again on 5c390f6 (issue 14: a chain's median weighs its members by length, so
 #: one segment drops a 0.4 m blob 1.1 m beside a 0.9 m marking; the map moves < 0.1 mm);
-#: both again on the commit "Extraction: a border chain's members beyond a jump ..." (issue
-#: 14: the reference line leaves out chain members past a jump off their line; RMSE over all
-#: points unchanged to the millimetre, the header bounds move by up to 17 mm).
+#: both again on 2baf59c (issue 14: the reference line leaves out chain members past a jump
+#: off their line; RMSE over all points unchanged to the millimetre, the header bounds move
+#: by up to 17 mm); the ramps map again on the commit "Ramps: the link way's nodes weighed
+#: by ..." (issue 14: ramp fit knots 20 m, node sigma measured; RMSE all 0.993 -> 0.988 m).
 EXPECTED = {
     ("worn_busy", 0.5, 21): "b153807bb78788019f6c2aa511ba23b2fb3f47bc2255fe22ae6a63e2855bad0d",
-    ("ramps", 0.7, 22): "da4602bf27052c6d26391c61d30c057d20769ab4619677bf2adce71a20579759",
+    ("ramps", 0.7, 22): "c8a228b66853b8443654057dbeee4d58835b99af8554b58e5be85d0019ff56c4",
 }
 #: the libraries whose floats (or serialisation) the map depends on, as they were then: a
 #: new release of one moves the last digits of a map, so with others the hashes say nothing

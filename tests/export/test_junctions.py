@@ -13,6 +13,7 @@ import pytest
 from lidar2xodr.config import ExportConfig, Profile, load_profile
 from lidar2xodr.evaluation.checks import check_continuity, check_links
 from lidar2xodr.export import export_map
+from lidar2xodr.export.junctions import lateral_sigma_m
 from lidar2xodr.geometry import eval_cubics, lane_borders_t, road_xyz, sample_plan_view
 from lidar2xodr.io.opendrive import opendrive_to_bytes, write_opendrive
 from lidar2xodr.model.opendrive import OpenDrive, Road
@@ -155,3 +156,27 @@ def test_carla_drives_onto_and_off_the_ramp(kind: str, profile: Profile) -> None
         frontier = [n for w in frontier for n in w.next(2.0)]
         reached |= {w.road_id for w in frontier}
     assert int(k.id) in reached
+
+
+def test_osm_node_noise_is_measured_on_the_carriageway() -> None:
+    """The sigma the ramp fit weighs link way nodes by (issue 14): nodes traced 0.3 m (RMS)
+    beside a curved carriageway, all 0.5 m to its left (a mapper's habit, not noise), a few
+    on another road 12 m away and a few beyond the line's ends, which do not count."""
+    rng = np.random.default_rng(4)
+    a = np.linspace(0.0, 0.5, 501)  # 400 m of an 800 m radius
+    line = np.stack([800.0 * np.sin(a), 800.0 - 800.0 * np.cos(a)], axis=1)
+    on = rng.uniform(0.02, 0.48, 200)
+    left = np.stack([-np.sin(on), np.cos(on)], axis=1)
+    centre = np.stack([800.0 * np.sin(on), 800.0 - 800.0 * np.cos(on)], axis=1)
+    nodes = centre + left * (0.5 + rng.normal(0.0, 0.3, on.size))[:, None]
+    other = centre[:5] - left[:5] * 12.0
+    beyond = np.array([[-30.0, 0.0], [-50.0, 1.0]])
+    sigma, count = lateral_sigma_m(
+        line, np.vstack([nodes, other, beyond]), max_offset_m=ExportConfig().ramp_osm_max_offset_m
+    )
+    assert count == 200
+    assert sigma == pytest.approx(0.3, rel=0.15)
+    assert lateral_sigma_m(line, np.zeros((0, 2)), max_offset_m=5.0) == (
+        pytest.approx(math.nan, nan_ok=True),
+        0,
+    )

@@ -11,6 +11,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from lidar2xodr.config import ExportConfig
 from lidar2xodr.export.ramps import (
     BranchPose,
     RampFitSettings,
@@ -21,8 +22,12 @@ from lidar2xodr.export.ramps import (
 from lidar2xodr.geometry import sample_geometry, sample_plan_view
 from lidar2xodr.model.opendrive import Arc, Line, PlanGeometry, Spiral
 
+_DEFAULTS = ExportConfig()
+#: the shipped fit, for OSM nodes traced 2 m off (the configured sigma where not measured)
 SETTINGS = RampFitSettings(
-    knot_spacing_m=40.0, node_sigma_m=2.0, curvature_change_sigma_per_m=0.003
+    knot_spacing_m=_DEFAULTS.ramp_knot_spacing_m,
+    node_sigma_m=_DEFAULTS.ramp_osm_sigma_m,
+    curvature_change_sigma_per_m=_DEFAULTS.ramp_curvature_change_sigma_per_m,
 )
 BRANCH = BranchPose(120.0, -40.0, 0.3, 0.0)
 
@@ -95,6 +100,24 @@ def test_exit_through_noisy_nodes_stays_near_the_ramp_over_many_seeds() -> None:
     assert np.median(worst) < 1.5
 
 
+def test_exit_through_well_drawn_nodes_stays_within_half_a_metre_on_every_seed() -> None:
+    """OSM nodes traced 0.25 m off (RMS), the node sigma the export measures on such a map
+    (``junctions.osm_node_sigma_m``): the path follows them, within 0.5 m of the ramp on
+    every seed whose nodes are (issue 14: ramps within 0.5 m where OSM is), never farther
+    than the worst node on the others (the path ends at the last node). A tight exit (150 m
+    radius): a fit that trusts its smoothness prior more than such nodes cuts the curve."""
+    truth = _true_exit(BRANCH, radius_m=150.0)
+    dense_truth = _xy(truth, 0.1)
+    good = replace(SETTINGS, node_sigma_m=0.25)
+    worst = []
+    for seed in range(30):
+        nodes = _nodes(truth, np.random.default_rng(seed), noise_m=0.25)
+        plan = fit_ramp_path(BRANCH, nodes, at_start=True, settings=good)
+        worst.append(_distance(_xy(plan), dense_truth).max())
+        assert worst[-1] < max(0.5, _distance(nodes, dense_truth).max())
+    assert np.median(worst) < 0.25
+
+
 def test_entry_ends_at_its_branch_pose() -> None:
     """An entry, fitted from its branch backwards: its last point is the branch with the
     main road's heading, and it is the exit fit turned around."""
@@ -123,6 +146,10 @@ def test_reverse_and_split_keep_the_path() -> None:
     joined = (*before, *(replace(g, s_m=g.s_m + 60.0) for g in after))
     _check_continuous(joined)
     assert _distance(_xy(joined), _xy(truth, 0.1)).max() < 1e-6
+    # a cut a rounding error past a piece's start: the piece starts at 0, not at -5e-17
+    # (a negative s is not OpenDRIVE: the schema's minInclusive)
+    _, after = split_plan(truth, 90.0 + 1e-14)
+    assert after[0].s_m == 0.0
 
 
 def test_a_path_needs_a_node() -> None:

@@ -52,6 +52,7 @@ from lidar2xodr.export.junctions import (
     find_ramps,
     main_connection,
     numbered,
+    osm_node_sigma_m,
     ramp_roads,
 )
 from lidar2xodr.export.profile import clip_cubics, compact_cubics, fit_profile, project_to_plan
@@ -348,8 +349,42 @@ def _export_chain(
     ]
     roads = [_mark_guessed(r, span, aux) for r, span in zip(roads, spans, strict=True)]
     roads = _link_roads(roads, spans)
-    roads, junctions = _junctions(roads, spans, params, profile, ids)
+    sigma_m = (
+        _ramp_node_sigma_m(chain, roads, network, frame=frame, params=params) if sites else 0.0
+    )
+    roads, junctions = _junctions(roads, spans, params, profile, ids, node_sigma_m=sigma_m)
     return _ChainOut(tuple(roads), tuple(junctions), plan.residual_m)
+
+
+def _ramp_node_sigma_m(
+    chain: Chain,
+    roads: Sequence[Road],
+    network: OsmNetwork,
+    *,
+    frame: LocalFrame,
+    params: ExportConfig,
+) -> float:
+    """The OSM node sigma of the chain's ramp fits: measured on its own carriageway
+    (:func:`osm_node_sigma_m`) with at least ``ramp_osm_sigma_min_nodes`` nodes, floored at
+    ``ramp_osm_sigma_floor_m``; else ``ramp_osm_sigma_m``."""
+    sigma_m, nodes = osm_node_sigma_m(
+        chain, roads, network, frame=frame, max_offset_m=params.ramp_osm_max_offset_m
+    )
+    first = chain.pieces[0].segment.id
+    if nodes < params.ramp_osm_sigma_min_nodes:
+        log.info(
+            "chain %s: %d OSM nodes on the measured carriageway: ramps fitted with the "
+            "configured node sigma %.2f m",
+            first,
+            nodes,
+            params.ramp_osm_sigma_m,
+        )
+        return params.ramp_osm_sigma_m
+    log.info(
+        "chain %s: its %d OSM nodes lie %.2f m (robust sigma) off the measured carriageway: "
+        "the ramps' link way nodes are weighed by that", first, nodes, sigma_m,
+    )  # fmt: skip
+    return max(sigma_m, params.ramp_osm_sigma_floor_m)
 
 
 _GUESSED_CODE = "lidar2xodr:guessed"
@@ -563,9 +598,16 @@ def _link_roads(roads: list[Road], spans: list[_Span]) -> list[Road]:
 
 
 def _junctions(
-    roads: list[Road], spans: list[_Span], params: ExportConfig, profile: Profile, ids: _Ids
+    roads: list[Road],
+    spans: list[_Span],
+    params: ExportConfig,
+    profile: Profile,
+    ids: _Ids,
+    *,
+    node_sigma_m: float,
 ) -> tuple[list[Road], list[Junction]]:
-    """Turn the connecting road of every ramp site into a junction with its ramp."""
+    """Turn the connecting road of every ramp site into a junction with its ramp, fitted
+    with ``node_sigma_m`` for the link way's nodes (:func:`_ramp_node_sigma_m`)."""
     out = list(roads)
     extra: list[Road] = []
     junctions: list[Junction] = []
@@ -576,7 +618,7 @@ def _junctions(
         params.ramp_open_width_m,
         RampFitSettings(
             params.ramp_knot_spacing_m,
-            params.ramp_osm_sigma_m,
+            node_sigma_m,
             params.ramp_curvature_change_sigma_per_m,
         ),
     )

@@ -7,7 +7,9 @@ each one becomes a *default* junction (OpenDRIVE 1.7; 1.6 readers read the same 
   road M (``junction_length_m`` of the fitted reference line, same lanes) leads to the
   outgoing road B;
 - the ramp follows the link way (:mod:`.ramps`: a clothoid spline from the branch pose
-  through the way's nodes, G2 where it leaves / joins the main road): a connecting road K
+  through the way's nodes, G2 where it leaves / joins the main road; the nodes weighed by
+  how far the carriageway's own OSM nodes lie from the measured carriageway,
+  :func:`osm_node_sigma_m`): a connecting road K
   (its first ``ramp_length_m``, at most half of it, for an exit; its last for an entry) in
   the junction, and the rest of the way as a road P of its own, linked to the junction;
 - lanes: OSM ``lanes`` of the link way (else the profile's link lanes), each the profile's
@@ -38,7 +40,7 @@ there is nothing to place it by.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -47,7 +49,13 @@ import numpy as np
 from lidar2xodr.export.ramps import BranchPose, RampFitSettings, fit_ramp_path, split_plan
 from lidar2xodr.export.stitch import Chain
 from lidar2xodr.geo import LocalFrame
-from lidar2xodr.geometry import lane_borders_t, road_xyz, sample_plan_view
+from lidar2xodr.geometry import (
+    Polyline,
+    lane_borders_t,
+    lane_section_at,
+    road_xyz,
+    sample_plan_view,
+)
 from lidar2xodr.model import FloatArray, OsmNetwork
 from lidar2xodr.model.opendrive import (
     SOURCE_USER_DATA,
@@ -130,6 +138,85 @@ def find_ramps(
             sites.append(RampSite(k, kind, node, lanes, way.id, np.stack([x, y], axis=1)))
             break
     return sites
+
+
+_MAD_TO_SIGMA = 1.4826  # not tuning: a normal distribution's sigma per median absolute deviation
+_CENTRE_STEP_M = 1.0  # numerical: sample step of the lanes' middle the OSM nodes are put on
+
+
+def osm_node_sigma_m(
+    chain: Chain,
+    roads: Sequence[Road],
+    network: OsmNetwork,
+    *,
+    frame: LocalFrame,
+    max_offset_m: float,
+) -> tuple[float, int]:
+    """How far the OSM nodes of the chain's own ways lie from the carriageway we measured
+    (robust sigma of their lateral offsets, m), and how many nodes that rests on.
+
+    A link way is traced by the same mappers, from the same imagery, as the carriageway it
+    leaves, so its nodes are as far off the real ramp as the carriageway's nodes are off the
+    real carriageway, which the LiDAR measured to centimetres. The ramp fit (:mod:`.ramps`)
+    weighs the link way's nodes by this sigma: it follows a well drawn way and smooths a
+    rough one. OSM ways run on the middle of the driving lanes; the offsets are taken from
+    that line of ``roads`` (the chain's pieces), without the
+    nodes where link ways start or end (the diverge and merge points, drawn on the
+    carriageway's centre before the lanes split) and without nodes more than
+    ``max_offset_m`` off (another road). The median offset is taken out first: a mapper
+    who draws the whole way a little aside is not noisy. NaN with no node.
+    """
+    links = {
+        n
+        for way in network.ways.values()
+        if way.tags.get("highway", "").endswith("_link") and way.node_ids
+        for n in (way.node_ids[0], way.node_ids[-1])
+    }
+    ways = {p.segment.edge.way_id for p in chain.pieces}
+    ids = sorted(
+        {n for w in ways if w in network.ways for n in network.ways[w].node_ids} - links
+        & set(network.nodes)
+    )
+    if not ids:
+        return math.nan, 0
+    centre = np.concatenate([_lanes_middle(road, _CENTRE_STEP_M) for road in roads])
+    lat, lon = np.array([network.nodes[n] for n in ids], dtype=np.float64).T
+    x, y = frame.to_xy(lat, lon)
+    return lateral_sigma_m(centre, np.stack([x, y], axis=1), max_offset_m=max_offset_m)
+
+
+def lateral_sigma_m(
+    line_xy: FloatArray, points_xy: FloatArray, *, max_offset_m: float
+) -> tuple[float, int]:
+    """Robust sigma (1.4826 MAD about their median, m) of the lateral offsets of
+    ``points_xy`` (N, 2) from the polyline ``line_xy`` (K, 2), over the points beside its
+    interior and within ``max_offset_m`` of it, and their count (NaN, 0 with none)."""
+    if len(line_xy) < 3 or len(points_xy) == 0:
+        return math.nan, 0
+    _, offset, at = Polyline.of(line_xy).station_offset(points_xy)
+    inside = (at > 0) & (at < len(line_xy) - 1) & (np.abs(offset) <= max_offset_m)
+    d = offset[inside]
+    if d.size == 0:
+        return math.nan, 0
+    return float(np.median(np.abs(d - np.median(d)))) * _MAD_TO_SIGMA, int(d.size)
+
+
+def _lanes_middle(road: Road, step_m: float) -> FloatArray:
+    """(K, 2) points of the middle of the road's right driving lanes, every ``step_m``."""
+    s = np.arange(0.0, road.length_m, step_m)
+    if s.size == 0:
+        return np.zeros((0, 2))
+    borders = lane_borders_t(road, s)
+    section = lane_section_at(road, s)
+    t_mid = np.full(s.shape, np.nan)
+    for k, sec in enumerate(road.lane_sections):
+        driving = [ln.id for ln in sec.right if ln.type == "driving"]
+        rows = section == k
+        if driving and rows.any():
+            inner, outer = borders[max(driving) + 1][rows], borders[min(driving)][rows]
+            t_mid[rows] = (inner + outer) / 2
+    keep = np.isfinite(t_mid)
+    return np.asarray(road_xyz(road, s[keep], t_mid[keep])[:, :2])
 
 
 def _rightmost(section: LaneSection, widths_m: Mapping[int, float], open_width_m: float) -> Lane:

@@ -211,7 +211,7 @@ def split_plan(
         if b <= s_m + 1e-9:
             before.append(geom)
         elif a >= s_m - 1e-9:
-            after.append(replace(geom, s_m=a - s_m))
+            after.append(replace(geom, s_m=max(a - s_m, 0.0)))  # a piece starting at the cut: 0
         else:
             k0, k1 = _curvatures(geom)
             cut = s_m - a

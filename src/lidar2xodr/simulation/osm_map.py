@@ -5,8 +5,9 @@ reference line), are split where ``lanes`` or ``shoulder`` change and at junctio
 ``highway=motorway``, ``oneway=yes``, ``lanes``, ``maxspeed``, ``ref`` and ``shoulder``;
 ramps are ``motorway_link`` (``lanes=1``, ``oneway=yes``) and the exit's diverge node is a
 ``highway=motorway_junction`` with ``ref`` and ``name``. Nodes are 30-150 m apart (denser in
-curves) with 1-3 m of position noise, as traced from aerial imagery. WGS84 via the road's
-frame. The true edge of every s (paper III-B segments) comes from projecting the nodes.
+curves) with 1-3 m of position noise by default (``RoadSpec.osm_noise_m``), as traced from
+aerial imagery. WGS84 via the road's frame. The true edge of every s (paper III-B segments)
+comes from projecting the nodes.
 """
 
 from __future__ import annotations
@@ -32,7 +33,6 @@ log = logging.getLogger(__name__)
 NODE_ID_BASE = 1_000_001
 WAY_ID_BASE = 2_000_001
 _SPACING_M = (30.0, 150.0)
-_NOISE_M = (1.0, 3.0)
 _SAGITTA_M = 0.6  # chord-to-arc deviation a mapper tolerates: spacing sqrt(8 R sagitta)
 
 
@@ -42,8 +42,8 @@ def _spacing(curvature: float, rng: np.random.Generator) -> float:
     return float(np.clip(rng.uniform(0.7, 1.0) * min(limit, hi), lo, hi))
 
 
-def _noise(rng: np.random.Generator) -> tuple[float, float]:
-    r = float(rng.uniform(*_NOISE_M))
+def _noise(rng: np.random.Generator, range_m: tuple[float, float]) -> tuple[float, float]:
+    r = float(rng.uniform(*range_m))
     a = float(rng.uniform(0.0, 2 * math.pi))
     return r * math.cos(a), r * math.sin(a)
 
@@ -95,7 +95,7 @@ def generate_osm(road: SimRoad, rng: np.random.Generator) -> OsmTruth:
     def add_node(x: float, y: float, tags: dict[str, str] | None = None) -> int:
         nid = next_id[0]
         next_id[0] += 1
-        dx, dy = _noise(rng)
+        dx, dy = _noise(rng, road.spec.osm_noise_m)
         lat, lon = road.frame.to_latlon(np.array([x + dx]), np.array([y + dy]))
         nodes[nid] = (float(lat[0]), float(lon[0]), tags or {})
         xy[nid] = (x + dx, y + dy)

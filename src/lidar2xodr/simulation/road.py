@@ -68,7 +68,8 @@ class RoadSpec:
     Radii, clothoid parameters, grades and cross slopes follow the German RAA values the issue
     names (R >= 900 m on motorways, A ~ R/2..R, grade <= 4 %, crossfall 2.5 %, superelevation
     <= 6 %). ``lane_width_m`` / ``right_lane_width_m`` / ``shoulder_width_m`` default to the
-    profile's; ``shoulder_width_m = 0`` means no hard shoulder.
+    profile's; ``shoulder_width_m = 0`` means no hard shoulder. ``osm_noise_m``: the range
+    of the OSM nodes' position error (m, in a random direction), as traced from imagery.
     """
 
     seed: int = 1
@@ -97,6 +98,7 @@ class RoadSpec:
     ramp_radius_m: float = 350.0
     ramp_length_m: float = 180.0
     embankment_m: tuple[float, float] = (-1.5, 2.5)
+    osm_noise_m: tuple[float, float] = (1.0, 3.0)
     lat0_deg: float = 48.66
     lon0_deg: float = 9.02
     height_m: float = 450.0
