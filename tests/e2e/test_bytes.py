@@ -29,13 +29,14 @@ from lidar2xodr.simulation.simulate import simulate
 #: e18ecb2 (issues 15-18 merged; neither changed these maps) with the versions below; the
 #: ramps map again on 5c390f6 (issue 14: a chain's median weighs its members by length, so
 #: one segment drops a 0.4 m blob 1.1 m beside a 0.9 m marking; the map moves < 0.1 mm);
-#: both again on 2baf59c (issue 14: the reference line leaves out chain members past a jump
-#: off their line; RMSE over all points unchanged to the millimetre, the header bounds move
-#: by up to 17 mm); the ramps map again on the commit "Ramps: the link way's nodes weighed
-#: by ..." (issue 14: ramp fit knots 20 m, node sigma measured; RMSE all 0.993 -> 0.988 m).
+#: both on 2baf59c and eb862bc (issue 14: chain members past a jump left out; ramp fit knots
+#: 20 m, node sigma measured; ramps RMSE all 0.993 -> 0.988 m), and on the commit
+#: "Extraction: the jump cut measures from the track every 5 m ..." (< 0.1 mm): the worn/busy
+#: map is e18ecb2's again (2baf59c cut two markings of a lane change there, measured from
+#: a track tangent of GNSS-noisy poses 0.26 m apart).
 EXPECTED = {
-    ("worn_busy", 0.5, 21): "b153807bb78788019f6c2aa511ba23b2fb3f47bc2255fe22ae6a63e2855bad0d",
-    ("ramps", 0.7, 22): "c8a228b66853b8443654057dbeee4d58835b99af8554b58e5be85d0019ff56c4",
+    ("worn_busy", 0.5, 21): "793eab0a91e44fd4965b836ed4b7949aafa75fbe28128c742bfd417204086cac",
+    ("ramps", 0.7, 22): "50df49b310d649f7cd97402859cfc4ff3324012214e4d1c480c2210dd96df292",
 }
 #: the libraries whose floats (or serialisation) the map depends on, as they were then: a
 #: new release of one moves the last digits of a map, so with others the hashes say nothing

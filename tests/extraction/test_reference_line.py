@@ -195,6 +195,18 @@ def test_a_lane_change_moves_every_chain_and_cuts_none() -> None:
     )
 
 
+def test_a_standing_vehicle_cuts_nothing() -> None:
+    """The vehicle stood 20 s at x = 60 (2000 equal positions) and its GNSS noise is 2 cm:
+    the track still gives every marking its offset, so straight lines are not cut."""
+    markings, _, _ = _edge_into_clutter()
+    markings = markings[:16] + markings[21:34]
+    chains = [list(range(16)), list(range(16, 29))]
+    track = _track()
+    track = np.vstack([track[:90], np.repeat(track[90:91], 2000, axis=0), track[90:]])
+    track[:, :2] += np.random.default_rng(5).normal(0.0, 0.02, (len(track), 2))
+    assert _jumps(markings, chains, [0, 1], track)[0] == tuple(tuple(c) for c in chains)
+
+
 def test_a_lone_chain_is_never_cut() -> None:
     """With no other border beside it, a step cannot be told from the vehicle's motion."""
     markings, chains, _ = _edge_into_clutter()

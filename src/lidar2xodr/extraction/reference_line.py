@@ -32,6 +32,7 @@ log = logging.getLogger(__name__)
 
 _MAD_TO_SIGMA = 1.4826  # not tuning: a normal distribution's sigma per median absolute deviation
 _HALF_TOLERANCE = 1e-9  # not tuning: cumulated weights this close to half are half (rounding)
+_TRACK_STEP_M = 5.0  # numerical: track points this far apart: a tangent free of GNSS noise
 
 
 @dataclass(frozen=True, slots=True)
@@ -261,10 +262,9 @@ def _jumped_off(
     - *Keep*: each part of a cut chain whose reference offset (its offset plus its
       border's ``to_ref_m``) is within ``max_jump_m`` of that of the chains without a cut
       that reach it; a part none reaches is kept only when it has the most paint of its
-      chain.
-      The markings of the other parts are returned.
+      chain. The markings of the other parts are returned.
     """
-    track = Polyline.of(track_m)
+    track = Polyline.of(_spaced(track_m, _TRACK_STEP_M))
     members: list[_Member] = []
     for chain, border in zip(chains, stripe_borders, strict=True):
         if border is None or len(chain) < 2:
@@ -304,6 +304,18 @@ def _cuts(k: int, members: Sequence[_Member], *, max_jump_m: float, reach_m: flo
             t[q + 1] - t[q], _other_steps(others, s[q], s[q + 1], reach_m=reach_m), max_jump_m
         )
     ]
+
+
+def _spaced(points_m: FloatArray, step_m: float) -> FloatArray:
+    """The points (N, 3) in order, each at least ``step_m`` from the last one kept (a
+    standing vehicle's repeated positions give a polyline no direction)."""
+    keep = [0]
+    for k in range(1, len(points_m)):
+        if float(np.hypot(*(points_m[k, :2] - points_m[keep[-1], :2]))) >= step_m:
+            keep.append(k)
+    if len(keep) < 2:
+        keep.append(len(points_m) - 1)
+    return np.asarray(points_m[keep])
 
 
 @dataclass(frozen=True, slots=True)
