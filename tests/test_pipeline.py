@@ -262,7 +262,7 @@ def test_process_pool_and_dask_give_the_same_workspace_as_in_process(
 def test_extract_task_runs_extraction_and_writes_the_result(
     built: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from lidar2xodr.pipeline import stages
+    from lidar2xodr import extraction
 
     ws = copy_of(built, tmp_path)
 
@@ -280,7 +280,7 @@ def test_extract_task_runs_extraction_and_writes_the_result(
             raise SegmentError(f"{segment_id}: too few points")
         return SegmentResult(segment_id, np.zeros((2, 3)), {}, np.array([3.75]), (), {"stripes": 3})
 
-    monkeypatch.setattr(stages, "extract_segment", fake)
+    monkeypatch.setattr(extraction, "extract_segment", fake)  # stages imports it per call
     outcome = extract_task(str(ws.path), "w1-e0-f")
     assert outcome.status is SegmentStatus.DONE
     assert outcome.quality == {"stripes": 3}

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg import solveh_banded
-from sklearn.isotonic import isotonic_regression
+from scipy.optimize import isotonic_regression
 
 from lidar2xodr.model import FloatArray, IntArray
 
@@ -262,7 +262,7 @@ def project(spline: Spline, xy: FloatArray, q0: FloatArray) -> Projection:
         q = q - (diff * tangent).sum(axis=1) / np.maximum((tangent**2).sum(axis=1), 1e-12)
         q = np.clip(q, spline.knots[0], spline.knots[-1])
     if bool(np.any(q[1:] < q[:-1])):
-        q = np.asarray(isotonic_regression(q), dtype=np.float64)
+        q = np.asarray(isotonic_regression(q).x, dtype=np.float64)
     diff = xy - hermite_eval(spline, q)
     tangent = hermite_eval(spline, q, 1)
     unit = tangent / np.linalg.norm(tangent, axis=1, keepdims=True)

@@ -269,8 +269,9 @@ def build(
     there): see :func:`export_workspace`."""
     times: dict[str, float] = {}
     clock = time.perf_counter()
+    warm = (extract_task.__module__, "lidar2xodr.extraction")  # what the workers will run
     with executor_session(
-        jobs=jobs, scheduler=scheduler, dask_workers=dask_workers, warm=(extract_task.__module__,)
+        jobs=jobs, scheduler=scheduler, dask_workers=dask_workers, warm=warm
     ) as executor:
         store = segment_drive(
             bags,

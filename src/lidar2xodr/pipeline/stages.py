@@ -14,7 +14,6 @@ from pathlib import Path
 from lidar2xodr.config import Config, Profile, profile_for_country
 from lidar2xodr.export import ExportReport, export_map
 from lidar2xodr.export.lanelet2 import lanelet_map
-from lidar2xodr.extraction import extract_segment
 from lidar2xodr.geo import LocalFrame
 from lidar2xodr.model import (
     LidarFrame,
@@ -136,6 +135,10 @@ def extract(
     border_shift: int = 0,
 ) -> SegmentResult:
     """Paper III-C to III-G for one segment (``border_shift``: see :func:`reconcile`)."""
+    # imported here: the conducting process of a pool never extracts, and the extraction's
+    # DBSCAN (scikit-learn, with scipy.stats) costs it 0.4 s at start (issue 18 item 1)
+    from lidar2xodr.extraction import extract_segment
+
     return extract_segment(
         data,
         profile=config.profile,
