@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from lidar2xodr.errors import InputError
+from lidar2xodr.geometry import sample_plan_view
 from lidar2xodr.io.osm import read_osm
 from lidar2xodr.simulation.osm_map import centre_line_t, write_map
 from lidar2xodr.simulation.road import RoadSpec, build_road
@@ -83,6 +85,30 @@ def test_nodes_sparse_noisy_on_the_centre_line(road_and_net) -> None:  # type: i
     lateral = np.abs(t - centre_line_t(road, s))
     assert lateral.max() <= 3.05
     assert np.median(lateral) > 0.3  # noise is there
+
+
+def test_osm_noise_is_the_spec_s(tmp_path: Path) -> None:
+    """``RoadSpec.osm_noise_m`` (issue 14: a map whose OSM is within 0.5 m): every node of
+    the main way and of the link ways within 0.5 m of the line it was traced from."""
+    road = build_road(replace(SPEC, osm_noise_m=(0.0, 0.5)))
+    write_map(road, tmp_path / "map.osm")
+    net = read_osm(tmp_path / "map.osm")
+    ids = {n for w in net.ways.values() if w.tags["highway"] == "motorway" for n in w.node_ids}
+    lat, lon = np.array([net.nodes[n][:2] for n in sorted(ids)]).T
+    s, t = road.to_st(*road.frame.to_xy(lat, lon))
+    assert np.abs(t - centre_line_t(road, s)).max() <= 0.5
+    assert road.ramps
+    for ramp in road.ramps:
+        way = next(w for w in net.ways.values() if w.tags["highway"] == "motorway_link" and (
+            ramp.kind == "exit") == (w.tags.get("destination") is not None))  # fmt: skip
+        off = way.node_ids[1:] if ramp.kind == "exit" else way.node_ids[:-1]
+        lat, lon = np.array([net.nodes[n][:2] for n in off]).T
+        x, y = road.frame.to_xy(lat, lon)
+        rx, ry, _ = sample_plan_view(
+            ramp.road.plan_view, np.arange(0.0, ramp.road.length_m + 0.05, 0.05)
+        )
+        d = np.hypot(x[:, None] - rx[None], y[:, None] - ry[None]).min(axis=1)
+        assert d.max() <= 0.5
 
 
 def test_edge_at_matches_node_projections(road_and_net) -> None:  # type: ignore[no-untyped-def]
