@@ -33,10 +33,12 @@ from lidar2xodr.simulation.simulate import simulate
 #: 20 m, node sigma measured; ramps RMSE all 0.993 -> 0.988 m), and on the commit
 #: "Extraction: the jump cut measures from the track every 5 m ..." (< 0.1 mm): the worn/busy
 #: map is e18ecb2's again (2baf59c cut two markings of a lane change there, measured from
-#: a track tangent of GNSS-noisy poses 0.26 m apart).
+#: a track tangent of GNSS-noisy poses 0.26 m apart); the ramps map again on the commit
+#: "Export: an acceleration lane that runs into a lane drop ..." (its entry ramp joins the
+#: acceleration lane, not the last through lane: RMSE over all points 0.988 -> 0.400 m).
 EXPECTED = {
     ("worn_busy", 0.5, 21): "793eab0a91e44fd4965b836ed4b7949aafa75fbe28128c742bfd417204086cac",
-    ("ramps", 0.7, 22): "50df49b310d649f7cd97402859cfc4ff3324012214e4d1c480c2210dd96df292",
+    ("ramps", 0.7, 22): "0ea78060808873267173eb08159786a427dc8938465e6dd5bf7f90e04da6fc19",
 }
 #: the libraries whose floats (or serialisation) the map depends on, as they were then: a
 #: new release of one moves the last digits of a map, so with others the hashes say nothing

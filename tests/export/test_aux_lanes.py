@@ -12,9 +12,11 @@ import pytest
 from lidar2xodr.config import ExportConfig, Profile, load_profile
 from lidar2xodr.evaluation.checks import check_continuity, check_links
 from lidar2xodr.export import export_map
+from lidar2xodr.export.aux_lanes import AuxLane, with_aux_lanes
+from lidar2xodr.export.roads import ChainLayout, ChainSection, LaneSpec
 from lidar2xodr.geometry import eval_cubics
 from lidar2xodr.model import Stripe
-from lidar2xodr.model.opendrive import OpenDrive, Road
+from lidar2xodr.model.opendrive import Cubic, OpenDrive, Road, RoadMark
 
 from .scenario import FRAME, LANE_W, Scenario, build, truth_xyz
 
@@ -145,3 +147,35 @@ def test_no_stripe_the_profile_s_lane_marked_guessed(profile: Profile) -> None:
     assert lane == "-4" and float(end) == pytest.approx(incoming.length_m, abs=1e-3)
     assert float(end) - float(start) == pytest.approx(min(310.0, incoming.length_m), abs=1.0)
     assert check_links(doc) == [] and check_continuity(doc) == []
+
+
+def test_an_entry_lane_that_runs_into_a_lane_drop_ends_where_the_drop_begins() -> None:
+    """The short ramps drive of tests/e2e/test_bytes.py: the entry lane seen in the stripes
+    ran on into the carriageway's own lane drop, and the whole lane was left out, so the
+    entry ramp joined the last through lane, 3.5 m left of the real one. The lane drop is
+    left alone and the entry lane ends where it begins; one with no room before it for its
+    taper is none."""
+    solid, broken = RoadMark(0.0, "solid", 0.3), RoadMark(0.0, "broken", 0.15)
+
+    def lanes(count: int, fade_last: str = "") -> tuple[LaneSpec, ...]:
+        return tuple(
+            LaneSpec(-k, "driving", (Cubic(0.0, LANE_W),), solid if k == count else broken,
+                     fade_last if k == count else "")
+            for k in range(1, count + 1)
+        )  # fmt: skip
+
+    layout = ChainLayout(
+        LANE_W / 2,
+        (
+            ChainSection(0.0, 200.0, lanes(3), solid),
+            ChainSection(200.0, 260.0, lanes(3, "out"), solid),  # the drop of lane -3
+            ChainSection(260.0, 400.0, lanes(2), solid),
+        ),
+    )
+    entry = AuxLane("entry", 50.0, 330.0, AUX_W, 60.0)
+    out = with_aux_lanes(layout, [entry], edge=solid, separator=broken)
+    with_aux = [(sec.start_m, sec.end_m) for sec in out.sections if len(sec.lanes) == 4]
+    assert with_aux == [(50.0, 140.0), (140.0, 200.0)]  # full width, then its 60 m taper
+    assert [len(sec.lanes) for sec in out.sections if sec.start_m >= 200.0] == [3, 2]
+    late = AuxLane("entry", 150.0, 330.0, AUX_W, 60.0)  # 50 m before the drop: no room
+    assert with_aux_lanes(layout, [late], edge=solid, separator=broken) == layout

@@ -177,22 +177,40 @@ def with_aux_lanes(
     or after joining; a stripe classed solid there, a broad broken line seen sparsely, is
     overruled)."""
     sections = list(layout.sections)
-    for lane in aux:
+    for found in aux:
+        lane = _clear_of_fades(sections, found)
+        if lane is None:
+            continue
         cuts = [lane.start_m, lane.end_m]
         cuts.append(
             lane.start_m + lane.taper_m if lane.kind == "exit" else lane.end_m - lane.taper_m
         )
         for cut in cuts:
             sections = _split(sections, cut)
-        if any(
-            sec.start_m < lane.end_m - 1e-6
-            and sec.end_m > lane.start_m + 1e-6
-            and any(ln.fade for ln in sec.lanes)
-            for sec in sections
-        ):
-            continue  # a lane count change of the carriageway itself: leave it alone
         sections = [_with_lane(sec, lane, edge, separator) for sec in sections]
     return ChainLayout(layout.lane_offset_m, tuple(sections))
+
+
+def _clear_of_fades(sections: Sequence[ChainSection], lane: AuxLane) -> AuxLane | None:
+    """The auxiliary lane kept clear of the carriageway's own lane count changes (a lane
+    drop or add: sections with a fading lane), which are left alone: an acceleration lane
+    that runs into a lane drop ends where the drop begins, a deceleration lane starts after
+    an add ends (at the junction it is what the ramp branches from); None when what is left
+    is shorter than its taper."""
+    fades = [
+        sec
+        for sec in sections
+        if sec.start_m < lane.end_m - 1e-6
+        and sec.end_m > lane.start_m + 1e-6
+        and any(ln.fade for ln in sec.lanes)
+    ]
+    if not fades:
+        return lane
+    if lane.kind == "entry":
+        lane = replace(lane, end_m=min(sec.start_m for sec in fades))
+    else:
+        lane = replace(lane, start_m=max(sec.end_m for sec in fades))
+    return lane if lane.end_m - lane.start_m > lane.taper_m + _MIN_TAPER_M else None
 
 
 def _split(sections: list[ChainSection], s_m: float) -> list[ChainSection]:
