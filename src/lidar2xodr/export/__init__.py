@@ -382,8 +382,11 @@ def _ramp_node_sigma_m(
         return params.ramp_osm_sigma_m
     log.info(
         "chain %s: its %d OSM nodes lie %.2f m (robust sigma) off the measured carriageway: "
-        "the ramps' link way nodes are weighed by that", first, nodes, sigma_m,
-    )  # fmt: skip
+        "the ramps' link way nodes are weighed by that",
+        first,
+        nodes,
+        sigma_m,
+    )
     return max(sigma_m, params.ramp_osm_sigma_floor_m)
 
 

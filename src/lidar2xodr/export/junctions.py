@@ -160,11 +160,11 @@ def osm_node_sigma_m(
     real carriageway, which the LiDAR measured to centimetres. The ramp fit (:mod:`.ramps`)
     weighs the link way's nodes by this sigma: it follows a well drawn way and smooths a
     rough one. OSM ways run on the middle of the driving lanes; the offsets are taken from
-    that line of ``roads`` (the chain's pieces), without the
-    nodes where link ways start or end (the diverge and merge points, drawn on the
-    carriageway's centre before the lanes split) and without nodes more than
-    ``max_offset_m`` off (another road). The median offset is taken out first: a mapper
-    who draws the whole way a little aside is not noisy. NaN with no node.
+    that line of ``roads`` (the chain's pieces), without the nodes where link ways start or
+    end (the diverge and merge points, drawn on the carriageway's centre before the lanes
+    split) and without nodes more than ``max_offset_m`` off (another road). The median
+    offset is taken out first: a mapper who draws the whole way a little aside is not
+    noisy. NaN with no node.
     """
     links = {
         n
@@ -173,10 +173,8 @@ def osm_node_sigma_m(
         for n in (way.node_ids[0], way.node_ids[-1])
     }
     ways = {p.segment.edge.way_id for p in chain.pieces}
-    ids = sorted(
-        {n for w in ways if w in network.ways for n in network.ways[w].node_ids} - links
-        & set(network.nodes)
-    )
+    on_ways = {n for w in ways if w in network.ways for n in network.ways[w].node_ids}
+    ids = sorted((on_ways - links) & set(network.nodes))
     if not ids:
         return math.nan, 0
     centre = np.concatenate([_lanes_middle(road, _CENTRE_STEP_M) for road in roads])
