@@ -35,10 +35,12 @@ from lidar2xodr.simulation.simulate import simulate
 #: map is e18ecb2's again (2baf59c cut two markings of a lane change there, measured from
 #: a track tangent of GNSS-noisy poses 0.26 m apart); the ramps map again on the commit
 #: "Export: an acceleration lane that runs into a lane drop ..." (its entry ramp joins the
-#: acceleration lane, not the last through lane: RMSE over all points 0.988 -> 0.400 m).
+#: acceleration lane, not the last through lane: RMSE over all points 0.988 -> 0.400 m) and
+#: on the commit "Extraction: lane widths measured again without the members past a jump"
+#: (< 1 mm).
 EXPECTED = {
     ("worn_busy", 0.5, 21): "793eab0a91e44fd4965b836ed4b7949aafa75fbe28128c742bfd417204086cac",
-    ("ramps", 0.7, 22): "0ea78060808873267173eb08159786a427dc8938465e6dd5bf7f90e04da6fc19",
+    ("ramps", 0.7, 22): "960fb4969e23f6324d0ab1dbef5190231d08a0b4b93d7c2cfe1be4e93d243ecf",
 }
 #: the libraries whose floats (or serialisation) the map depends on, as they were then: a
 #: new release of one moves the last digits of a map, so with others the hashes say nothing

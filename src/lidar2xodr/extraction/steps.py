@@ -354,17 +354,23 @@ def reference_line(
 ) -> tuple[FloatArray, ReferenceLine]:
     """Step 8c: the measured lane widths (n,) (NaN where unseen) and the dense reference
     line (:mod:`.reference_line`), placed on the guide rebuilt from the matched stripes,
-    without the members of a chain beyond a jump off its line (:func:`without_jumps`)."""
-    measured, widths = lane_widths(
-        first,
-        markings=found,
-        chains=chains,
-        stripe_borders=match.stripe_borders,
-        lanes=match.lanes,
-        lane_width_m=profile.lanes.lane_width_m,
-        max_gap_m=params.lane_width_max_gap_m,
-        tolerance=params.lane_width_tolerance,
-    )
+    without the members of a chain beyond a jump off its line (:func:`without_jumps`); the
+    widths are measured again without them (a member a metre off a border made a lane 0.5 m
+    wider, and the whole line followed: sweep seed 3, drive 3)."""
+
+    def widths_of(chains: Chains, borders: Sequence[int | None]) -> tuple[FloatArray, FloatArray]:
+        return lane_widths(
+            first,
+            markings=found,
+            chains=chains,
+            stripe_borders=borders,
+            lanes=match.lanes,
+            lane_width_m=profile.lanes.lane_width_m,
+            max_gap_m=params.lane_width_max_gap_m,
+            tolerance=params.lane_width_tolerance,
+        )
+
+    _, widths = widths_of(chains, match.stripe_borders)
     chains, borders = without_jumps(
         markings=found,
         chains=chains,
@@ -374,6 +380,7 @@ def reference_line(
         max_jump_m=params.reference_max_jump_m,
         reach_m=params.reference_jump_reach_m,
     )
+    measured, widths = widths_of(chains, borders)
     # The first guide had to be built from every marking; the reference line is placed on
     # the guide rebuilt from the matched stripes (free of stray markings at the segment start).
     final = matched_guide(
