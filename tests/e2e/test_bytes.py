@@ -37,10 +37,11 @@ from lidar2xodr.simulation.simulate import simulate
 #: "Export: an acceleration lane that runs into a lane drop ..." (its entry ramp joins the
 #: acceleration lane, not the last through lane: RMSE over all points 0.988 -> 0.400 m) and
 #: on the commit "Extraction: lane widths measured again without the members past a jump"
-#: (< 1 mm).
+#: (< 1 mm); both again on the commit "Extraction: the reference line's local fit does not
+#: extrapolate ..." (RMSE over all points unchanged to the millimetre).
 EXPECTED = {
-    ("worn_busy", 0.5, 21): "793eab0a91e44fd4965b836ed4b7949aafa75fbe28128c742bfd417204086cac",
-    ("ramps", 0.7, 22): "960fb4969e23f6324d0ab1dbef5190231d08a0b4b93d7c2cfe1be4e93d243ecf",
+    ("worn_busy", 0.5, 21): "a6a2fcdad254523ce85c7c299823e117536ddb2c8d1ed51b35d62ee9d91c0c80",
+    ("ramps", 0.7, 22): "1f6833d6cf128105b34039d21ef7f45401983288f210fbf8ee8013715824ec2e",
 }
 #: the libraries whose floats (or serialisation) the map depends on, as they were then: a
 #: new release of one moves the last digits of a map, so with others the hashes say nothing

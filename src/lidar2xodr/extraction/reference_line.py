@@ -528,7 +528,11 @@ def _local_linear(
     hi = np.searchsorted(s, stations + half, side="right")
     n, sx, sxx, sy, sxy = (ci[hi] - ci[lo] for ci in c)
     det = n * sxx - sx * sx
-    xs = stations - ref
+    # a station beyond the points of its window takes the line at the nearest point: a
+    # slope from a metre of points at a segment's first marking is not carried metres on
+    first = s[np.minimum(lo, len(s) - 1)] if len(s) else stations
+    last = s[np.maximum(hi - 1, 0)] if len(s) else stations
+    xs = np.clip(stations, first, np.maximum(first, last)) - ref
     with np.errstate(invalid="ignore", divide="ignore"):
         slope = (n * sxy - sx * sy) / det
         intercept = (sy - slope * sx) / n
