@@ -153,10 +153,15 @@ def carla_jumps(xodr: Path) -> float:
 
 
 def run_drive(
-    index: int, master_seed: int, out: Path, jobs: int | None, args: argparse.Namespace
+    index: int,
+    master_seed: int,
+    out: Path,
+    jobs: int | None,
+    *,
+    scenarios: tuple[str, ...] = SCENARIOS,
+    osm_noise_m: tuple[float, float] | None = None,
 ) -> dict[str, Any]:
-    noise = (args.osm_noise_m[0], args.osm_noise_m[1]) if args.osm_noise_m else None
-    scenario = drive_plan(index, master_seed, scenarios=tuple(args.scenarios), osm_noise_m=noise)
+    scenario = drive_plan(index, master_seed, scenarios=scenarios, osm_noise_m=osm_noise_m)
     folder = out / f"drive{index:03d}-{scenario.name}"
     sim = folder / "sim"
     start = time.perf_counter()
@@ -311,7 +316,10 @@ def main() -> None:
             with (args.out / "drives-reexport.jsonl").open("a", encoding="utf-8") as log:
                 log.write(json.dumps(row) + "\n")
         elif row is None:
-            row = run_drive(index, args.seed, args.out, args.jobs, args)
+            row = run_drive(
+                index, args.seed, args.out, args.jobs, scenarios=tuple(args.scenarios),
+                osm_noise_m=tuple(args.osm_noise_m) if args.osm_noise_m else None,
+            )  # fmt: skip
             with log_path.open("a", encoding="utf-8") as log:
                 log.write(json.dumps(row) + "\n")
         print(

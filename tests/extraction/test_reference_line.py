@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import pytest
 
@@ -127,10 +129,10 @@ def test_weighted_median() -> None:
 _WIDTHS = np.array([3.66, 3.66, 3.66])
 
 
-def _track(lateral_m: object = 0.0) -> np.ndarray:
+def _track(lateral_m: Callable[[np.ndarray], np.ndarray] | float = 0.0) -> np.ndarray:
     """The vehicle's positions every metre along x, at ``lateral_m`` (a function of x)."""
     x = np.arange(-30.0, 200.0, 1.0)
-    y = lateral_m(x) if callable(lateral_m) else np.full_like(x, float(lateral_m))  # type: ignore[arg-type]
+    y = lateral_m(x) if callable(lateral_m) else np.full_like(x, lateral_m)
     return np.stack([x, y, np.zeros_like(x)], axis=1)
 
 
