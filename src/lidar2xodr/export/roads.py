@@ -6,7 +6,8 @@ per chain, so linked roads agree) is the one unavoidable offset. Driving lanes a
 right, ids -1..-n from the left, then the shoulder (type "shoulder") where OSM tags one.
 
 - widths: from the measured lane borders (projected onto the fitted reference line), else
-  the segment's ``lane_widths_m``, else the profile; a C1 cubic per segment;
+  the segment's ``lane_widths_m``, else the profile (the rightmost lane
+  ``right_lane_width_m``); a C1 cubic per segment;
 - road marks: the classified stripes (solid / broken, measured width), else the rules
   (edges solid ``edge_width_m``, separators broken ``separator_width_m``). Lane -k carries
   the mark of its outer (right) border k; the centre lane carries border 0, the left edge;
@@ -197,7 +198,8 @@ def _lane_widths(
                 s_all.append(measured[0][mask])
                 w_all.append(measured[1][mask])
                 continue
-        width = profile.lanes.lane_width_m
+        rightmost = lane == lane_count(piece)
+        width = profile.lanes.right_lane_width_m if rightmost else profile.lanes.lane_width_m
         if piece.result is not None and len(piece.result.lane_widths_m) >= lane:
             value = float(piece.result.lane_widths_m[lane - 1])
             width = value if np.isfinite(value) else width

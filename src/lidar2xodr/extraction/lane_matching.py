@@ -61,6 +61,7 @@ def match_lanes(
     lanes: int | None,
     max_lanes: int,
     lane_width_m: float,
+    right_lane_width_m: float,
     shoulder_m: float,
     narrow_m: float,
     wide_m: float,
@@ -117,6 +118,7 @@ def match_lanes(
         lanes=lanes,
         max_lanes=max_lanes,
         lane_width_m=lane_width_m,
+        right_lane_width_m=right_lane_width_m,
         shoulder_m=shoulder_m,
         ground_extent_m=ground_extent_m,
         votes=votes,
@@ -330,23 +332,30 @@ def _ground_score(
     return score
 
 
+def border_grid_m(lanes: int, lane_width_m: float, right_lane_width_m: float) -> FloatArray:
+    """Offsets (n + 1,) of the borders 0..n to the right of border 0 (m): every lane
+    ``lane_width_m`` wide, the rightmost ``right_lane_width_m`` (the profile's rules)."""
+    widths = np.full(lanes, lane_width_m)
+    widths[-1] = right_lane_width_m
+    return np.concatenate([[0.0], np.cumsum(widths)])
+
+
 def _evaluate(
     groups: Sequence[BorderGroup],
     t0: float,
     *,
     lanes: int,
-    lane_w: float,
+    grid_m: FloatArray,
     votes: Sequence[int | None],
     max_misfit_m: float,
     scores: BorderScores,
 ) -> tuple[float, tuple[int | None, ...]]:
     fits: list[tuple[int | None, float]] = []
     for group in groups:
-        x = (t0 - group.offset_m) / lane_w
-        nearest = round(x)
-        misfit = abs(x - nearest) * lane_w
-        ok = 0 <= nearest <= lanes and misfit <= max_misfit_m
-        fits.append((nearest, misfit) if ok else (None, 0.0))
+        gap = np.abs(t0 - group.offset_m - grid_m)
+        nearest = int(np.argmin(gap))
+        misfit = float(gap[nearest])
+        fits.append((nearest, misfit) if misfit <= max_misfit_m else (None, 0.0))
     best: dict[int, int] = {}  # border -> the group fitting it best (smallest misfit)
     for g, (b, misfit) in enumerate(fits):
         if b is not None and (b not in best or misfit < fits[best[b]][1]):
@@ -377,9 +386,14 @@ def assign_borders(
     ground_margin_m: float,
     scores: BorderScores,
     shift: int = 0,
+    right_lane_width_m: float | None = None,
 ) -> Assignment:
     """Best placement of the lane-border grid on the groups (see the module docstring).
 
+    The grid's lanes are ``lane_width_m`` wide; the rightmost is either that or
+    ``right_lane_width_m`` (the profile's narrower right lane, RAA RQ 31), whichever
+    places the stripes better: with one width for all, a right edge line 0.25 m inside the
+    grid and verge clutter 0.85 m outside it fitted about equally (sweep seed 0, curvy 1).
     ``ground_extent_m``: leftmost and rightmost asphalt (:func:`ground_extent`), an edge
     placed more than ``ground_margin_m`` beyond it is penalised; ``scores``: the points.
     ``shift``: the joint assignment of the chain (:mod:`lidar2xodr.reconcile.lanes`) moved
@@ -387,31 +401,32 @@ def assign_borders(
     ``shift_costs``: what each shift in :data:`SHIFTS` would cost this segment's evidence.
     """
     counts = [lanes] if lanes is not None else list(range(1, max_lanes + 1))
+    right_widths = sorted({lane_width_m, right_lane_width_m or lane_width_m})
     candidates: list[tuple[float, int, tuple[int | None, ...]]] = []
-    for n, group, b in itertools.product(counts, groups, range(max_lanes + 1)):
-        if b > n:
-            continue
-        t0 = group.offset_m + b * lane_width_m
-        score, borders = _evaluate(
-            groups,
-            t0,
-            lanes=n,
-            lane_w=lane_width_m,
-            votes=votes,
-            max_misfit_m=max_misfit_m,
-            scores=scores,
-        )
-        score += _ground_score(
-            t0,
-            t0 - n * lane_width_m,
-            ground_extent_m,
-            shoulder_m=shoulder_m,
-            margin_m=ground_margin_m,
-            scores=scores,
-        )
-        if lanes is None:
-            score -= scores.per_lane * n  # prefer the smallest count that explains the stripes
-        candidates.append((score, n, borders))
+    for n, right_w in itertools.product(counts, right_widths):
+        grid = border_grid_m(n, lane_width_m, right_w)
+        for group, b in itertools.product(groups, range(n + 1)):
+            t0 = group.offset_m + float(grid[b])
+            score, borders = _evaluate(
+                groups,
+                t0,
+                lanes=n,
+                grid_m=grid,
+                votes=votes,
+                max_misfit_m=max_misfit_m,
+                scores=scores,
+            )
+            score += _ground_score(
+                t0,
+                t0 - float(grid[n]),
+                ground_extent_m,
+                shoulder_m=shoulder_m,
+                margin_m=ground_margin_m,
+                scores=scores,
+            )
+            if lanes is None:
+                score -= scores.per_lane * n  # prefer the smallest count that explains the stripes
+            candidates.append((score, n, borders))
     candidates.sort(key=lambda c: -c[0])
     best_score, best_n, best = candidates[0]
     if shift:

@@ -4,7 +4,9 @@ The reference line is the middle of lane 1, the leftmost lane (German motorways;
 numbering in :mod:`.lane_matching`). For each marking of a matched stripe, points along its
 axis are moved along the in-plane normal (road-plane normal x road direction) by the
 offset of its border to the middle of lane 1 (the sum of lane widths between them, lane 1
-counted half; measured widths where both borders are seen, else the profile's). The union
+counted half; measured widths where both borders are seen, lanes between two seen borders
+sharing the span as the profile's widths do, else the profile's: the rightmost lane
+``right_lane_width_m``, the others ``lane_width_m``). The union
 is fitted by a robust local linear fit of ``t(s)`` and ``z(s)`` on the guide (:mod:`.guide`;
 two passes, outliers beyond 3 robust sigmas dropped): the guide carries the curvature, so
 the fit does not cut curves. The line is cut to the segment's passes, and points that
@@ -13,6 +15,7 @@ cannot lie on the road the vehicle drove are left out (:func:`on_the_driven_road
 
 from __future__ import annotations
 
+import itertools
 import logging
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -24,6 +27,7 @@ from scipy.spatial import cKDTree
 from lidar2xodr.errors import SegmentError
 from lidar2xodr.extraction.ground import GroundPlanes
 from lidar2xodr.extraction.guide import Guide
+from lidar2xodr.extraction.lane_matching import border_grid_m
 from lidar2xodr.extraction.linking import markings_centres
 from lidar2xodr.geometry import Polyline
 from lidar2xodr.model import FloatArray, Marking, Pass, PoseSeries, Transform
@@ -55,21 +59,32 @@ def lane_widths(
     stripe_borders: Sequence[int | None],
     lanes: int,
     lane_width_m: float,
+    right_lane_width_m: float,
     max_gap_m: float,
     tolerance: float,
 ) -> tuple[FloatArray, FloatArray]:
-    """Measured widths (n,) of the lanes (NaN where not both borders are seen) and the
-    widths to use: the measured ones within ``tolerance`` x ``lane_width_m`` of the
-    profile's, else the profile's (:func:`measure_lane_widths` for ``max_gap_m``)."""
+    """Measured widths (n,) of the lanes (NaN where unseen) and the widths to use: the
+    measured ones within ``tolerance`` x the profile's, else the profile's
+    (:func:`measure_lane_widths` for ``max_gap_m``; the profile's widths:
+    :func:`profile_widths_m`)."""
     border_st: dict[int, tuple[FloatArray, FloatArray]] = {}
     for chain, border in zip(chains, stripe_borders, strict=True):
         if border is not None:
             s, t = guide.to_st(markings_centres(markings, chain))
             old = border_st.get(border, (np.zeros(0), np.zeros(0)))
             border_st[border] = (np.concatenate([old[0], s]), np.concatenate([old[1], t]))
-    measured = measure_lane_widths(border_st=border_st, lanes=lanes, max_gap_m=max_gap_m)
-    usable = np.isfinite(measured) & (np.abs(measured - lane_width_m) <= tolerance * lane_width_m)
-    return measured, np.where(usable, measured, lane_width_m)
+    rules = profile_widths_m(lanes, lane_width_m, right_lane_width_m)
+    measured = measure_lane_widths(
+        border_st=border_st, lanes=lanes, max_gap_m=max_gap_m, profile_widths=rules
+    )
+    usable = np.isfinite(measured) & (np.abs(measured - rules) <= tolerance * rules)
+    return measured, np.where(usable, measured, rules)
+
+
+def profile_widths_m(lanes: int, lane_width_m: float, right_lane_width_m: float) -> FloatArray:
+    """The profile's width (n,) of each lane from the left: the rightmost lane
+    ``right_lane_width_m``, the others ``lane_width_m``."""
+    return np.diff(border_grid_m(lanes, lane_width_m, right_lane_width_m))
 
 
 def driven_span(
@@ -442,21 +457,39 @@ def offsets_to_reference(lane_widths_m: FloatArray) -> FloatArray:
 
 
 def measure_lane_widths(
-    *, border_st: dict[int, tuple[FloatArray, FloatArray]], lanes: int, max_gap_m: float
+    *,
+    border_st: dict[int, tuple[FloatArray, FloatArray]],
+    lanes: int,
+    max_gap_m: float,
+    profile_widths: FloatArray | None = None,
 ) -> FloatArray:
-    """Width of lane k (k = 1..n) where borders k-1 and k are both seen (NaN otherwise)."""
+    """Width of lane k (k = 1..n) where borders k-1 and k are both seen; the lanes between
+    two seen borders with none seen between them share the span in the proportion of
+    ``profile_widths`` (n,) (a worn separator does not leave the lanes beside it at the
+    profile's width while the edge line beyond them is seen); NaN otherwise."""
     widths = np.full(lanes, np.nan)
-    for k in range(1, lanes + 1):
-        if k - 1 not in border_st or k not in border_st:
-            continue
-        s_l, t_l = border_st[k - 1]
-        s_r, t_r = border_st[k]
-        order = np.argsort(s_r)
-        s_r, t_r = s_r[order], t_r[order]
-        near = (s_l >= s_r[0] - max_gap_m) & (s_l <= s_r[-1] + max_gap_m)
-        if near.any():
-            widths[k - 1] = float(np.median(t_l[near] - np.interp(s_l[near], s_r, t_r)))
+    rules = np.ones(lanes) if profile_widths is None else np.asarray(profile_widths, float)
+    seen = sorted(b for b in border_st if 0 <= b <= lanes)
+    for left, right in itertools.pairwise(seen):
+        span = _median_gap(border_st[left], border_st[right], max_gap_m)
+        if np.isfinite(span):
+            share = rules[left:right] / rules[left:right].sum()
+            widths[left:right] = span * share
     return widths
+
+
+def _median_gap(
+    left: tuple[FloatArray, FloatArray], right: tuple[FloatArray, FloatArray], max_gap_m: float
+) -> float:
+    """Median lateral distance (m) from the ``right`` border's (s, t) to the ``left`` one's,
+    over the left samples within ``max_gap_m`` of the right one's extent (NaN: none)."""
+    s_l, t_l = left
+    order = np.argsort(right[0])
+    s_r, t_r = right[0][order], right[1][order]
+    near = (s_l >= s_r[0] - max_gap_m) & (s_l <= s_r[-1] + max_gap_m)
+    if not near.any():
+        return float("nan")
+    return float(np.median(t_l[near] - np.interp(s_l[near], s_r, t_r)))
 
 
 def reference_candidates(

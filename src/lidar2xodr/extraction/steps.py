@@ -304,6 +304,7 @@ def lanes(
         lanes=data.segment.edge.lanes,
         max_lanes=rules.max_lanes,
         lane_width_m=rules.lane_width_m,
+        right_lane_width_m=rules.right_lane_width_m,
         shoulder_m=rules.shoulder_width_m if data.segment.edge.shoulder_right else 0.0,
         narrow_m=profile.markings.separator_width_m,
         wide_m=profile.markings.edge_width_m,
@@ -366,6 +367,7 @@ def reference_line(
             stripe_borders=borders,
             lanes=match.lanes,
             lane_width_m=profile.lanes.lane_width_m,
+            right_lane_width_m=profile.lanes.right_lane_width_m,
             max_gap_m=params.lane_width_max_gap_m,
             tolerance=params.lane_width_tolerance,
         )
