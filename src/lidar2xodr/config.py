@@ -199,6 +199,7 @@ class ExtractionConfig(_Frozen):
     score_per_lane: float = 0.25  # III-G: points lost per lane when OSM gives no lane count
     # reference_line.py (III-G)
     lane_width_max_gap_m: float = 10.0  # III-G: border points this far beyond the other are unused
+    lane_width_min_samples: int = 3  # III-G: fewer border points beside the other: not measured
     lane_width_tolerance: float = 0.15  # III-G: widths further off the profile's (share) are unused
     reference_sample_step_m: float = 1.0  # III-G: spacing of the points moved from a marking's axis
     reference_fit_min_points: int = 3  # III-G: stations with fewer points are interpolated

@@ -32,14 +32,20 @@ def _group(offset: float, kind: MarkingClass, wide: bool | None) -> BorderGroup:
 
 
 def _assign(
-    groups: list[BorderGroup], lanes: int | None = 3, votes: list[int | None] | None = None
+    groups: list[BorderGroup],
+    lanes: int | None = 3,
+    votes: list[int | None] | None = None,
+    *,
+    right_lane_width_m: float | None = None,
+    shoulder_m: float = 2.5,
 ) -> Assignment:
     return assign_borders(
         groups=groups,
         lanes=lanes,
         max_lanes=5,
         lane_width_m=3.75,
-        shoulder_m=2.5,
+        right_lane_width_m=right_lane_width_m,
+        shoulder_m=shoulder_m,
         ground_extent_m=None,
         votes=votes or [None] * len(groups),
         max_misfit_m=0.8,
@@ -68,6 +74,24 @@ def test_right_edge_and_a_dashed_line_left_of_it() -> None:
     result = _assign([_group(1.9, "dashed", False), _group(-1.85, "solid", True)])
     assert result.borders == (2, 3)
     assert not result.ambiguous
+
+
+def test_a_narrower_right_lane_keeps_the_edge_line_over_the_verge_beyond_it() -> None:
+    # Sweep seed 0, curvy drive 1, segment e42 (no shoulder): the edge line 3.27 m right of
+    # the separator (a 3.5 m right lane), and chains of verge clutter 0.84 m further out with
+    # more markings. With every lane 3.75 m wide both fit the right edge about as badly, and
+    # the clutter won: the right lane came out 0.85 m too wide for 150 m.
+    groups = [
+        BorderGroup((0,), 5.18, "solid", True, 82),
+        BorderGroup((1,), 1.34, "dashed", False, 16),
+        BorderGroup((2,), -1.93, "solid", True, 6),
+        BorderGroup((3, 4, 5), -2.77, "solid", True, 29),
+    ]
+    uniform = _assign(groups, lanes=2, shoulder_m=0.0)
+    assert uniform.borders == (0, 1, None, 2)
+    narrower = _assign(groups, lanes=2, shoulder_m=0.0, right_lane_width_m=3.5)
+    assert narrower.borders == (0, 1, 2, None)
+    assert narrower.score > uniform.score
 
 
 def test_one_separator_is_ambiguous_until_a_neighbour_votes() -> None:

@@ -12,8 +12,10 @@ from lidar2xodr.errors import SegmentError
 from lidar2xodr.extraction.guide import build_guide
 from lidar2xodr.extraction.reference_line import (
     _on_their_line,
+    measure_lane_widths,
     offsets_to_reference,
     on_the_driven_road,
+    profile_widths_m,
     robust_local_fit,
     weighted_median,
     without_jumps,
@@ -27,6 +29,25 @@ def test_offsets_to_the_middle_of_lane_one() -> None:
     np.testing.assert_allclose(
         offsets_to_reference(np.array([3.75, 3.75, 3.5])), [-1.875, 1.875, 5.625, 9.125]
     )
+
+
+def test_lanes_between_two_seen_borders_share_the_span_as_the_profile_does() -> None:
+    """Sweep seed 0, worn/busy drive 21: 4 lanes, the separator between the two right lanes
+    worn away, the edge line seen. Both lanes then fell back to 3.75 m and the edge of the
+    3.5 m right lane came out 0.25 m too far right."""
+    s = np.linspace(0.0, 60.0, 13)
+    truth = np.array([0.0, -3.75, -7.5, -11.25, -14.75])  # borders 0..4 (t, m)
+    seen = {b: (s, np.full_like(s, truth[b])) for b in (0, 1, 2, 4)}
+    rules = profile_widths_m(4, 3.75, 3.5)
+    np.testing.assert_allclose(rules, [3.75, 3.75, 3.75, 3.5])
+    widths = measure_lane_widths(border_st=seen, lanes=4, max_gap_m=5.0, profile_widths=rules)
+    np.testing.assert_allclose(widths, -np.diff(truth))
+    few = {**seen, 0: (s[:2], np.full(2, truth[0]))}
+    thin = measure_lane_widths(border_st=few, lanes=4, max_gap_m=5.0, min_samples=3)
+    assert np.isnan(thin[0]) and np.isfinite(thin[1:]).all()
+    alone = measure_lane_widths(border_st={0: seen[0], 2: seen[2]}, lanes=4, max_gap_m=5.0)
+    np.testing.assert_allclose(alone[:2], [3.75, 3.75])
+    assert np.isnan(alone[2:]).all()
 
 
 def test_robust_fit_follows_a_drift_and_drops_outliers() -> None:

@@ -61,11 +61,12 @@ def lane_widths(
     lane_width_m: float,
     right_lane_width_m: float,
     max_gap_m: float,
+    min_samples: int,
     tolerance: float,
 ) -> tuple[FloatArray, FloatArray]:
     """Measured widths (n,) of the lanes (NaN where unseen) and the widths to use: the
     measured ones within ``tolerance`` x the profile's, else the profile's
-    (:func:`measure_lane_widths` for ``max_gap_m``; the profile's widths:
+    (:func:`measure_lane_widths` for ``max_gap_m`` and ``min_samples``; the profile's widths:
     :func:`profile_widths_m`)."""
     border_st: dict[int, tuple[FloatArray, FloatArray]] = {}
     for chain, border in zip(chains, stripe_borders, strict=True):
@@ -75,7 +76,11 @@ def lane_widths(
             border_st[border] = (np.concatenate([old[0], s]), np.concatenate([old[1], t]))
     rules = profile_widths_m(lanes, lane_width_m, right_lane_width_m)
     measured = measure_lane_widths(
-        border_st=border_st, lanes=lanes, max_gap_m=max_gap_m, profile_widths=rules
+        border_st=border_st,
+        lanes=lanes,
+        max_gap_m=max_gap_m,
+        min_samples=min_samples,
+        profile_widths=rules,
     )
     usable = np.isfinite(measured) & (np.abs(measured - rules) <= tolerance * rules)
     return measured, np.where(usable, measured, rules)
@@ -461,17 +466,20 @@ def measure_lane_widths(
     border_st: dict[int, tuple[FloatArray, FloatArray]],
     lanes: int,
     max_gap_m: float,
+    min_samples: int = 1,
     profile_widths: FloatArray | None = None,
 ) -> FloatArray:
     """Width of lane k (k = 1..n) where borders k-1 and k are both seen; the lanes between
     two seen borders with none seen between them share the span in the proportion of
     ``profile_widths`` (n,) (a worn separator does not leave the lanes beside it at the
-    profile's width while the edge line beyond them is seen); NaN otherwise."""
+    profile's width while the edge line beyond them is seen); NaN otherwise, or where fewer
+    than ``min_samples`` left-border samples lie beside the right border (two marking
+    centres made a 4 cm error in both lanes of a span: sweep seed 0, worn/busy drive 15)."""
     widths = np.full(lanes, np.nan)
     rules = np.ones(lanes) if profile_widths is None else np.asarray(profile_widths, float)
     seen = sorted(b for b in border_st if 0 <= b <= lanes)
     for left, right in itertools.pairwise(seen):
-        span = _median_gap(border_st[left], border_st[right], max_gap_m)
+        span = _median_gap(border_st[left], border_st[right], max_gap_m, min_samples)
         if np.isfinite(span):
             share = rules[left:right] / rules[left:right].sum()
             widths[left:right] = span * share
@@ -479,15 +487,19 @@ def measure_lane_widths(
 
 
 def _median_gap(
-    left: tuple[FloatArray, FloatArray], right: tuple[FloatArray, FloatArray], max_gap_m: float
+    left: tuple[FloatArray, FloatArray],
+    right: tuple[FloatArray, FloatArray],
+    max_gap_m: float,
+    min_samples: int,
 ) -> float:
     """Median lateral distance (m) from the ``right`` border's (s, t) to the ``left`` one's,
-    over the left samples within ``max_gap_m`` of the right one's extent (NaN: none)."""
+    over the left samples within ``max_gap_m`` of the right one's extent (NaN: fewer than
+    ``min_samples``)."""
     s_l, t_l = left
     order = np.argsort(right[0])
     s_r, t_r = right[0][order], right[1][order]
     near = (s_l >= s_r[0] - max_gap_m) & (s_l <= s_r[-1] + max_gap_m)
-    if not near.any():
+    if near.sum() < min_samples:
         return float("nan")
     return float(np.median(t_l[near] - np.interp(s_l[near], s_r, t_r)))
 

@@ -369,6 +369,7 @@ def reference_line(
             lane_width_m=profile.lanes.lane_width_m,
             right_lane_width_m=profile.lanes.right_lane_width_m,
             max_gap_m=params.lane_width_max_gap_m,
+            min_samples=params.lane_width_min_samples,
             tolerance=params.lane_width_tolerance,
         )
 
