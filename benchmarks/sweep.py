@@ -13,6 +13,8 @@ the distribution goes to ``--results`` (markdown, with the commit it ran on).
 ``--reexport`` judges the drives of an earlier sweep in ``--out`` again after exporting each
 workspace anew with the current code (no simulation, no extraction): for changes of the
 reconcile and export steps alone. The rows go to ``OUT/drives-reexport.jsonl``.
+``--drop-workspaces`` deletes each drive's workspace once it is judged (they take about
+1 GB per 4 km of drive; a 100 km sweep filled this machine's disk).
 ``--scenarios`` restricts the drives to some scenarios (in turn); ``--osm-noise-m LO HI``
 draws the OSM nodes' error from that range instead of 1-3 m (``0 0.5``: OSM within 0.5 m of
 the truth, where the ramp floor of issue 14 applies).
@@ -23,6 +25,7 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+import shutil
 import time
 import tomllib
 from dataclasses import replace
@@ -294,6 +297,11 @@ def main() -> None:
         help="Scenarios the drives take in turn (default: all).",
     )  # fmt: skip
     parser.add_argument(
+        "--drop-workspaces", action="store_true",
+        help="Delete each drive's workspace once judged (about 1 GB per 4 km; --reexport "
+        "then has nothing to export).",
+    )  # fmt: skip
+    parser.add_argument(
         "--osm-noise-m", nargs=2, type=float, metavar=("LO", "HI"),
         help="OSM node error range (m) instead of the simulator's 1-3 m (e.g. 0 0.5: OSM "
         "within 0.5 m of the truth, the issue 14 ramp floor).",
@@ -322,6 +330,8 @@ def main() -> None:
             )  # fmt: skip
             with log_path.open("a", encoding="utf-8") as log:
                 log.write(json.dumps(row) + "\n")
+            if args.drop_workspaces:
+                shutil.rmtree(args.out / f"drive{index:03d}-{row['scenario']}" / "ws")
         print(
             f"{index:3d} {row['scenario']:14s} {row['km']:.1f} km rmse_all {row['rmse_all_m']:.3f}"
             f" max {row['max_m']:.2f} >0.5 m {row['over_0_5_m']:.0f} m",
