@@ -13,8 +13,8 @@ the distribution goes to ``--results`` (markdown, with the commit it ran on).
 ``--reexport`` judges the drives of an earlier sweep in ``--out`` again after exporting each
 workspace anew with the current code (no simulation, no extraction): for changes of the
 reconcile and export steps alone. The rows go to ``OUT/drives-reexport.jsonl``.
-``--drop-workspaces`` deletes each drive's workspace once it is judged (they take about
-1 GB per 4 km of drive; a 100 km sweep filled this machine's disk).
+``--drop-workspaces`` deletes each drive's workspace once it is judged (about 65 MB per km
+of drive; the workspaces of a few sweeps filled this machine's disk).
 ``--scenarios`` restricts the drives to some scenarios (in turn); ``--osm-noise-m LO HI``
 draws the OSM nodes' error from that range instead of 1-3 m (``0 0.5``: OSM within 0.5 m of
 the truth, where the ramp floor of issue 14 applies).
@@ -298,7 +298,7 @@ def main() -> None:
     )  # fmt: skip
     parser.add_argument(
         "--drop-workspaces", action="store_true",
-        help="Delete each drive's workspace once judged (about 1 GB per 4 km; --reexport "
+        help="Delete each drive's workspace once judged (about 65 MB per km; --reexport "
         "then has nothing to export).",
     )  # fmt: skip
     parser.add_argument(
