@@ -166,3 +166,48 @@ def test_inspect_says_which_topic_and_why(tmp_path: Path) -> None:
         f"/imu/data (valid, highest rate (50.0 Hz)); rejected /livox/imu ({NO_ORIENTATION}), "
         "/imu/slow (lower rate (10.0 Hz))"
     )
+
+
+def _fix_message(stamp_ns: int, lat: float, status: int) -> object:
+    from types import SimpleNamespace as Ns
+
+    stamp = Ns(sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000)
+    return Ns(
+        header=Ns(stamp=stamp, frame_id="gnss"),
+        status=Ns(status=status),
+        latitude=lat,
+        longitude=9.0,
+        altitude=300.0,
+        position_covariance=[0.0004] * 9,
+        position_covariance_type=2,
+    )
+
+
+def test_fixes_over_several_blocks_come_out_sorted_and_whole() -> None:
+    """The rows are gathered in blocks (issue 18: a drive's rows as Python objects made the
+    peak of reading grow with the drive); across blocks nothing is lost or reordered wrong."""
+    from lidar2xodr.io.bag.ins import _BLOCK_ROWS, Rows, read_fixes
+
+    rng = np.random.default_rng(0)
+    n = 2 * _BLOCK_ROWS + 17
+    stamps = T0_NS + rng.permutation(n).astype(np.int64) * 10_000_000
+    lats = 48.0 + rng.uniform(0, 1e-3, n)
+    status = rng.choice([-1, 0, 2], n)
+    messages = [
+        ("m", 0, _fix_message(int(t), float(la), int(s)))
+        for t, la, s in zip(stamps, lats, status, strict=True)
+    ]
+    time_ns, lat, _, _, sigma, frame, got_status = read_fixes(messages, where="test")
+    valid = status >= 0
+    order = np.argsort(stamps[valid], kind="stable")
+    np.testing.assert_array_equal(time_ns, stamps[valid][order])
+    np.testing.assert_array_equal(lat, lats[valid][order])
+    np.testing.assert_array_equal(got_status, status[valid][order])
+    np.testing.assert_allclose(sigma, 0.02)
+    assert frame == "gnss"
+    rows = Rows(np.float64, 2)
+    for k in range(n):
+        rows.append((k, -k))
+    assert len(rows) == n
+    np.testing.assert_array_equal(rows.array(), np.column_stack([np.arange(n), -np.arange(n)]))
+    assert Rows(np.int64).array().shape == (0,)

@@ -23,6 +23,47 @@ BASE_FRAME = "base_link"
 #: (msgtype, bag time ns, message) of one topic, in time order
 Messages = Iterable[tuple[str, int, Any]]
 
+_BLOCK_ROWS = 4096  # numerical: rows held as Python objects before they become an array
+
+
+class Rows:
+    """Rows of numbers of one dtype, gathered into numpy blocks of ``_BLOCK_ROWS`` rows.
+
+    A whole drive's rows as Python tuples cost 250-400 bytes each (about 130 MB for the 100 Hz
+    fixes and IMU of a 50 km drive), and the interpreter keeps that memory after they are
+    freed: the peak of reading the poses grew with the drive (issue 18). As blocks, the
+    Python objects of one block at a time are alive.
+    """
+
+    def __init__(self, dtype: type, columns: int = 0) -> None:
+        self._dtype = dtype
+        self._columns = columns  # 0: one value per row, a (N,) array
+        self._rows: list[Any] = []
+        self._blocks: list[np.ndarray[Any, Any]] = []
+        self._count = 0
+
+    def append(self, row: Any) -> None:
+        self._rows.append(row)
+        self._count += 1
+        if len(self._rows) >= _BLOCK_ROWS:
+            self._flush()
+
+    def __len__(self) -> int:
+        return self._count
+
+    def array(self) -> np.ndarray[Any, Any]:
+        """All rows, (N,) or (N, columns), in the order appended."""
+        self._flush()
+        if not self._blocks:
+            shape = (0, self._columns) if self._columns else (0,)
+            return np.zeros(shape, dtype=self._dtype)
+        return np.concatenate(self._blocks)
+
+    def _flush(self) -> None:
+        if self._rows:
+            self._blocks.append(np.array(self._rows, dtype=self._dtype))
+            self._rows = []
+
 
 def read_fixes(
     messages: Messages, *, where: str
@@ -33,7 +74,7 @@ def read_fixes(
     Fixes with status NO_FIX or non-finite values are dropped. ``sigma`` is the mean of the
     east and north standard deviations of the covariance (NaN if unknown).
     """
-    rows: list[tuple[int, float, float, float, float, int]] = []
+    times, table, states = Rows(np.int64), Rows(np.float64, 4), Rows(np.int64)
     frame_id = BASE_FRAME
     for _, bag_ns, msg in messages:
         values = (msg.latitude, msg.longitude, msg.altitude)
@@ -43,17 +84,19 @@ def read_fixes(
         sigma = math.sqrt(max(cov[0], 0.0)) / 2 + math.sqrt(max(cov[4], 0.0)) / 2
         if int(msg.position_covariance_type) == 0:
             sigma = math.nan
-        status = int(msg.status.status)
-        rows.append((_stamp_ns(msg.header.stamp) or bag_ns, *values, sigma, status))
+        times.append(_stamp_ns(msg.header.stamp) or bag_ns)
+        table.append((*values, sigma))
+        states.append(int(msg.status.status))
         frame_id = str(msg.header.frame_id) or frame_id
-    if not rows:
+    if not len(times):
         msg_ = f"{where} has no valid fix"
         raise BagError(msg_)
-    rows.sort(key=lambda r: r[0])
-    time_ns = np.array([r[0] for r in rows], dtype=np.int64)
-    table = np.array([r[1:5] for r in rows], dtype=np.float64)
-    lat, lon, alt, sigma_m = (table[:, i].copy() for i in range(4))
-    status_arr = np.array([r[5] for r in rows], dtype=np.int64)
+    stamps = times.array()
+    order = np.argsort(stamps, kind="stable")
+    time_ns = stamps[order]
+    rows = table.array()[order]
+    lat, lon, alt, sigma_m = (rows[:, i].copy() for i in range(4))
+    status_arr = states.array()[order]
     return time_ns, lat, lon, alt, sigma_m, frame_id, status_arr
 
 
@@ -133,9 +176,7 @@ def imu_series(
     without such a gap."""
     from scipy.spatial.transform import Rotation, Slerp
 
-    times: list[int] = []
-    quats: list[tuple[float, float, float, float]] = []
-    accels: list[tuple[float, float, float]] = []
+    times, quats, accels = Rows(np.int64), Rows(np.float64, 4), Rows(np.float64, 3)
     for _, bag_ns, msg in messages:
         quat = _orientation(msg)
         if quat is not None:
@@ -143,14 +184,15 @@ def imu_series(
             quats.append(quat)
             a = msg.linear_acceleration
             accels.append((float(a.x), float(a.y), float(a.z)))
-    if not times:
+    if not len(times):
         msg_ = f"{where} has no valid orientation"
         raise BagError(msg_)
-    order = np.argsort(np.array(times), kind="stable")
-    t_ns = np.array(times, dtype=np.int64)[order]
+    stamps = times.array()
+    order = np.argsort(stamps, kind="stable")
+    t_ns = stamps[order]
     t_ns, unique = np.unique(t_ns, return_index=True)
-    q_arr = np.array(quats)[order][unique]
-    a_arr = np.array(accels, dtype=np.float64)[order][unique]
+    q_arr = quats.array()[order][unique]
+    a_arr = accels.array()[order][unique]
     if mounting_xyzw is not None:
         mounting = Rotation.from_quat(mounting_xyzw)
         q_arr = (Rotation.from_quat(q_arr) * mounting.inv()).as_quat()
