@@ -118,10 +118,9 @@ def sample_sorted(
     order = np.argsort(index, kind="stable")
     bounds = np.searchsorted(index[order], np.arange(len(geometries) + 1))
     x, y, hdg = (np.empty_like(s) for _ in range(3))
-    for k in range(len(geometries)):
+    for k in np.flatnonzero(np.diff(bounds)).tolist():  # the geometries holding samples
         rows = order[bounds[k] : bounds[k + 1]]
-        if len(rows):
-            x[rows], y[rows], hdg[rows] = sample_geometry(geometries[k], s[rows] - starts[k])
+        x[rows], y[rows], hdg[rows] = sample_geometry(geometries[k], s[rows] - starts[k])
     return x, y, hdg
 
 
@@ -136,12 +135,34 @@ def project_to_plan(
     data of the superelevation and width profiles (paper III-H).
 
     Nearest sample of the plan view sampled every ``step_m``, then two along-track
-    corrections.
+    corrections. The points go through in blocks of ``_PROJECT_BLOCK``: each point's
+    result is its own, and the temporaries of all the border points of a 50 km chain at
+    once made the export's peak memory grow with the drive (issue 18).
     """
     pts = np.asarray(points_m, dtype=np.float64)[:, :2]
     dense_s = np.linspace(0.0, length_m, max(int(np.ceil(length_m / step_m)), 1) + 1)
     x, y, _ = sample_sorted(geometries, dense_s)
-    _, idx = cKDTree(np.stack([x, y], axis=1)).query(pts)
+    tree = cKDTree(np.stack([x, y], axis=1))
+    s_out, t_out = np.empty(len(pts)), np.empty(len(pts))
+    for start in range(0, len(pts), _PROJECT_BLOCK):
+        block = pts[start : start + _PROJECT_BLOCK]
+        s_out[start : start + len(block)], t_out[start : start + len(block)] = _project_block(
+            geometries, length_m, block, tree, dense_s
+        )
+    return s_out, t_out
+
+
+_PROJECT_BLOCK = 32768  # numerical: points projected at once
+
+
+def _project_block(
+    geometries: Sequence[ParamPoly3],
+    length_m: float,
+    pts: FloatArray,
+    tree: cKDTree,
+    dense_s: FloatArray,
+) -> tuple[FloatArray, FloatArray]:
+    _, idx = tree.query(pts)
     s = dense_s[idx]
     for _ in range(2):
         x, y, hdg = sample_sorted(geometries, s)
