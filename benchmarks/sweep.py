@@ -271,13 +271,17 @@ def summary(rows: list[dict[str, Any]], commit: str, options: str = "") -> str:
             q = np.percentile(v, [0, 50, 90, 100])
             lines.append(f"| {k} | " + " | ".join(f"{x:.3f}" for x in q) + " |")
     good = [r for r in rows if r["scenario"] in GOOD_GNSS]
+    wide = [r for r in good if r["lane_border_rmse_m"] > 0.06]  # the lane-border floor
     lines += [
         "",
         f"Floors on the {len(good)} drives with good GNSS: metres more than 0.5 m off "
         f"{sum(r['over_0_5_m'] for r in good):.1f} (floor 0); drives with RMSE over all points "
         f"above 0.05 m: {sum(r['rmse_all_m'] > 0.05 for r in good)} (floor 0), of them "
         f"{sum(r['rmse_all_m'] > 0.05 and r.get('gnss_lateral_m', 0.0) > 0.05 for r in good)} "
-        "whose own GNSS poses are more than 0.05 m off (`gnss_lateral_m`).",
+        "whose own GNSS poses are more than 0.05 m off (`gnss_lateral_m`); drives with lane "
+        f"borders above 0.06 m: {len(wide)} (floor 0), of them "
+        f"{sum(r.get('gnss_lateral_m', 0.0) > 0.06 for r in wide)} whose GNSS is more than "
+        "0.06 m off.",
     ]
     return "\n".join(lines) + "\n"
 
