@@ -95,6 +95,7 @@ def judge(xodr: Path, truth: Path, osm: Path) -> dict[str, Any]:
         "paper_rmse_m": ev.rmse_m,
         "coverage": ev.coverage,
         "lane_border_rmse_m": ev.lane_border_rmse_all_m,
+        "lane_border_rmse_by_border_m": list(ev.lane_border_rmse_by_border_m),
         "rmse_all_m": ev.rmse_all_m,
         "p99_m": ev.p99_m,
         "max_m": ev.max_m,

@@ -98,3 +98,24 @@ def test_pool_and_json() -> None:
     assert data["worst_stretch_s_m"] == pytest.approx([0.0, 70.0])
     assert data["drivability_issues"][0].startswith("road 1 lane -1")
     assert json.loads(json.dumps(results[1].as_dict()))["worst_stretch_road"] is None
+
+
+def test_one_border_off_shows_as_itself_per_border() -> None:
+    """Sweep seed 0, curvy 1: the right edge taken from the verge made the lane-border RMSE
+    0.115 m while the other borders were at 0.048 m; per border, the right edge shows."""
+    section = REFERENCE.roads[0].lane_sections[0]
+    inner, outer = section.right
+    wider = replace(outer, widths=(replace(outer.widths[0], a=outer.widths[0].a + 0.3),))
+    road = replace(REFERENCE.roads[0], lane_sections=(replace(section, right=(inner, wider)),))
+    e = evaluate_maps(replace(REFERENCE, roads=(road,)), REFERENCE)
+    assert e.lane_border_rmse_by_border_m == pytest.approx((0.0, 0.0, 0.3), abs=1e-6)
+    assert e.lane_border_pairs_by_border == (600, 600, 600)
+    assert e.lane_border_rmse_all_m == pytest.approx(0.3 / math.sqrt(3), abs=1e-6)
+    pooled = pool_evaluations([e, evaluate_maps(REFERENCE, REFERENCE)])
+    assert pooled.lane_border_rmse_by_border_m == pytest.approx(
+        (0.0, 0.0, 0.3 / math.sqrt(2)), abs=1e-6
+    )
+    assert pooled.lane_border_pairs_by_border == (1200, 1200, 1200)
+    assert json.loads(json.dumps(e.as_dict()))["lane_border_rmse_by_border_m"][2] == pytest.approx(
+        0.3, abs=1e-6
+    )

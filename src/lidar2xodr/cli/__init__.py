@@ -491,6 +491,9 @@ def evaluate_cmd(
     echo_table(table, header)
     click.echo("all points: every sample of every road of the map, distance to the nearest "
                "reference line, no radius")  # fmt: skip
+    for name, e in rows:
+        per = " ".join(f"{v:.3f}" for v in e.lane_border_rmse_by_border_m) or "-"
+        click.echo(f"{name}: border RMSE all per border from the left (m): {per}")
     if osm is not None:
         click.echo("")
         header = ["map", "ramp km", "OSM right km", "RMSE m", "max m", "> 0.5 m (m)"]

@@ -4,7 +4,9 @@ At each sample (a road and s on each map), the borders of the driving lanes (wid
 ``MIN_LANE_WIDTH_M``) of both maps, ordered from the left and paired in that order (reversed
 where our road runs against theirs); lateral distance measured along the reference's normal.
 Lane-count agreement: share of samples with the same number of driving lanes. RoadMark
-agreement: share of paired borders with the same type.
+agreement: share of paired borders with the same type. Per border (the k-th paired border
+from the left): its own RMSE and pairs, so that one border off (a right edge taken from the
+verge) shows as itself and not as a slightly worse average.
 """
 
 from __future__ import annotations
@@ -47,11 +49,24 @@ class Side:
     s: FloatArray
 
 
-def lane_figures(cand_side: Side, ref_side: Side) -> tuple[float, int, float, float]:
-    """(border RMSE (m), pairs, lane-count agreement, roadMark agreement) over the samples
-    (``cand_side`` and ``ref_side`` row by row: the same sample on each map)."""
+@dataclass(frozen=True, slots=True)
+class LaneFigures:
+    """Border RMSE (m) and pairs, lane-count and roadMark agreement (shares), and per border
+    from the left its RMSE (m) and pairs."""
+
+    rmse_m: float
+    pairs: int
+    count_agreement: float
+    mark_agreement: float
+    rmse_by_border_m: tuple[float, ...]
+    pairs_by_border: tuple[int, ...]
+
+
+def lane_figures(cand_side: Side, ref_side: Side) -> LaneFigures:
+    """The lane figures over the samples (``cand_side`` and ``ref_side`` row by row: the
+    same sample on each map)."""
     if len(cand_side.s) == 0:
-        return math.nan, 0, math.nan, math.nan
+        return LaneFigures(math.nan, 0, math.nan, math.nan, (), ())
     vocab: dict[str, int] = {"none": 0}
     cand = _cross_sections(cand_side, vocab)
     ref = _cross_sections(ref_side, vocab)
@@ -70,7 +85,18 @@ def lane_figures(cand_side: Side, ref_side: Side) -> tuple[float, int, float, fl
     same_mark = cand_marks[:, :width] == ref.marks[:, :width]
     mark_agreement = float(same_mark[paired].mean()) if pairs else math.nan
     count_agreement = float(np.mean(cand.count == ref.count))
-    return rmse, pairs, count_agreement, mark_agreement
+    per_pairs = paired.sum(axis=0)
+    squares = np.where(paired, lateral, 0.0) ** 2
+    per_rmse = np.sqrt(squares.sum(axis=0) / np.maximum(per_pairs, 1))
+    used = per_pairs > 0
+    return LaneFigures(
+        rmse,
+        pairs,
+        count_agreement,
+        mark_agreement,
+        tuple(float(v) for v in per_rmse[used]),
+        tuple(int(v) for v in per_pairs[used]),
+    )
 
 
 def _cross_sections(side: Side, vocab: dict[str, int]) -> _CrossSections:

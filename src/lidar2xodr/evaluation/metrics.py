@@ -33,7 +33,8 @@ placed a lane off cannot hide behind the coverage radius:
 - Worst stretch: the longest run of consecutive samples of one road farther than 0.5 m, as
   that road's id and s range (first sample minus half the spacing to last plus half).
 - ``lane_border_rmse_all_m``: the lane borders as above, at every such sample against the
-  reference road and s of its nearest point (no radius).
+  reference road and s of its nearest point (no radius); ``lane_border_rmse_by_border_m``
+  (and ``lane_border_pairs_by_border``): the same per paired border, from the left.
 - Drivability: :func:`~lidar2xodr.evaluation.drivability.check_drivability` of our map
   (consecutive lane-centre samples more than ``drivability_jump_factor`` steps apart).
 - Ramps where OSM is right (``ramp_osm_good_*``, with the OSM file only):
@@ -62,7 +63,12 @@ from lidar2xodr.evaluation.frames import (
     projected_xy,
     wgs84_into_common_frame,
 )
-from lidar2xodr.evaluation.lane_borders import MIN_LANE_WIDTH_M, Side, lane_figures
+from lidar2xodr.evaluation.lane_borders import (
+    MIN_LANE_WIDTH_M,
+    LaneFigures,
+    Side,
+    lane_figures,
+)
 from lidar2xodr.evaluation.osm_ramps import OsmRampFigures, osm_lines, osm_ramp_figures
 from lidar2xodr.geometry import road_xyz
 from lidar2xodr.model import FloatArray, IntArray, OsmNetwork
@@ -145,6 +151,8 @@ class Evaluation:
     worst_stretch_length_m: float
     lane_border_rmse_all_m: float
     lane_border_pairs_all: int
+    lane_border_rmse_by_border_m: tuple[float, ...]
+    lane_border_pairs_by_border: tuple[int, ...]
     drivability_problems: int
     drivability_issues: tuple[str, ...]
     drivability_step_m: float
@@ -160,6 +168,8 @@ class Evaluation:
         out["continuity_issues"] = list(self.continuity_issues)
         out["drivability_issues"] = list(self.drivability_issues)
         out["worst_stretch_s_m"] = list(self.worst_stretch_s_m)
+        out["lane_border_rmse_by_border_m"] = list(self.lane_border_rmse_by_border_m)
+        out["lane_border_pairs_by_border"] = list(self.lane_border_pairs_by_border)
         return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in out.items()}
 
 
@@ -234,10 +244,10 @@ def evaluate_maps(
         candidate_length_m=float(cand.weight.sum()),
         reference_length_m=float(ref.weight.sum()),
         coverage=float(ref.weight[covered].sum() / ref.weight.sum()),
-        lane_border_rmse_m=lanes[0],
-        lane_border_pairs=lanes[1],
-        lane_count_agreement=lanes[2],
-        road_mark_agreement=lanes[3],
+        lane_border_rmse_m=lanes.rmse_m,
+        lane_border_pairs=lanes.pairs,
+        lane_count_agreement=lanes.count_agreement,
+        road_mark_agreement=lanes.mark_agreement,
         gaps=sum(k == GAP for k, _ in kinds),
         kinks=sum(k == KINK for k, _ in kinds),
         length_errors=sum(k == LENGTH for k, _ in kinds),
@@ -254,8 +264,10 @@ def evaluate_maps(
         worst_stretch_road=tail.worst_road,
         worst_stretch_s_m=tail.worst_s_m,
         worst_stretch_length_m=tail.worst_length_m,
-        lane_border_rmse_all_m=tail.border_rmse_m,
-        lane_border_pairs_all=tail.border_pairs,
+        lane_border_rmse_all_m=tail.borders.rmse_m,
+        lane_border_pairs_all=tail.borders.pairs,
+        lane_border_rmse_by_border_m=tail.borders.rmse_by_border_m,
+        lane_border_pairs_by_border=tail.borders.pairs_by_border,
         drivability_problems=len(drivable.problems),
         drivability_issues=drivable.messages(),
         drivability_step_m=drivability_step_m,
@@ -281,8 +293,7 @@ class _Tail:
     worst_road: str | None
     worst_s_m: tuple[float, ...]
     worst_length_m: float
-    border_rmse_m: float
-    border_pairs: int
+    borders: LaneFigures
     ramps: OsmRampFigures
 
 
@@ -302,7 +313,7 @@ def _all_points(
     ref_lines = _Lines.sample(ref_roads, ref_tf, min(_DENSE_STEP_M, step_m))
     cand = _Lines.sample(cand_roads, cand_tf, step_m, midpoints=True)
     dist, ref_road, ref_s, foot = ref_lines.project(cand.xy)
-    border_rmse, border_pairs, _, _ = lane_figures(
+    borders = lane_figures(
         Side(cand_roads, cand_tf, cand.road, cand.s),
         Side(ref_roads, ref_tf, ref_road, ref_s),
     )
@@ -319,8 +330,7 @@ def _all_points(
         worst_road=cand_roads[worst[0]].id if worst else None,
         worst_s_m=(worst[1], worst[2]) if worst else (),
         worst_length_m=worst[3] if worst else 0.0,
-        border_rmse_m=border_rmse,
-        border_pairs=border_pairs,
+        borders=borders,
         ramps=OsmRampFigures.none()
         if osm is None
         else osm_ramp_figures(
@@ -333,6 +343,21 @@ def _all_points(
             others=osm[1],
         ),
     )
+
+
+def _pooled_by_border(
+    evaluations: Sequence[Evaluation],
+) -> tuple[tuple[float, ...], tuple[int, ...]]:
+    """Per border from the left: the RMSE over the comparisons' pairs, and the pairs."""
+    width = max((len(e.lane_border_pairs_by_border) for e in evaluations), default=0)
+    squares, pairs = np.zeros(width), np.zeros(width, dtype=np.int64)
+    for e in evaluations:
+        k = len(e.lane_border_pairs_by_border)
+        n = np.array(e.lane_border_pairs_by_border, dtype=np.int64)
+        squares[:k] += np.array(e.lane_border_rmse_by_border_m) ** 2 * n
+        pairs[:k] += n
+    rmse = np.sqrt(squares / np.maximum(pairs, 1))
+    return tuple(float(v) for v in rmse), tuple(int(v) for v in pairs)
 
 
 def _longest_run(samples: _Lines, flag: NDBool) -> tuple[int, float, float, float] | None:
@@ -420,6 +445,7 @@ def pool_evaluations(evaluations: Sequence[Evaluation]) -> Evaluation:
     rmse_all = weighted([e.rmse_all_m**2 for e in evaluations], n_all)
     pairs_all = np.array([e.lane_border_pairs_all for e in evaluations], dtype=np.float64)
     border_all = weighted([e.lane_border_rmse_all_m**2 for e in evaluations], pairs_all)
+    by_border = _pooled_by_border(evaluations)
     worst = max(evaluations, key=lambda e: e.worst_stretch_length_m)
     ramp_len = np.array([e.ramp_osm_good_length_m for e in evaluations], dtype=np.float64)
     ramp_good = weighted([e.ramp_osm_good_rmse_m**2 for e in evaluations], ramp_len)
@@ -459,6 +485,8 @@ def pool_evaluations(evaluations: Sequence[Evaluation]) -> Evaluation:
         worst_stretch_length_m=worst.worst_stretch_length_m,
         lane_border_rmse_all_m=math.sqrt(border_all) if not math.isnan(border_all) else math.nan,
         lane_border_pairs_all=int(pairs_all.sum()),
+        lane_border_rmse_by_border_m=by_border[0],
+        lane_border_pairs_by_border=by_border[1],
         drivability_problems=sum(e.drivability_problems for e in evaluations),
         drivability_issues=tuple(i for e in evaluations for i in e.drivability_issues),
         drivability_step_m=evaluations[0].drivability_step_m,
