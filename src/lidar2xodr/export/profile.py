@@ -21,6 +21,7 @@ from lidar2xodr.model import FloatArray
 from lidar2xodr.model.opendrive import Cubic, ParamPoly3, PlanGeometry
 
 _COEFF_EQUAL = 1e-9  # float equality of record coefficients, not tuning (not in ExportConfig)
+_PROJECT_BLOCK = 32768  # numerical: points projected onto the plan view at once
 
 
 def fit_profile(
@@ -150,9 +151,6 @@ def project_to_plan(
             geometries, length_m, block, tree, dense_s
         )
     return s_out, t_out
-
-
-_PROJECT_BLOCK = 32768  # numerical: points projected at once
 
 
 def _project_block(
