@@ -10,12 +10,12 @@ import pytest
 from lidar2xodr.config import ExtractionConfig, load_profile
 from lidar2xodr.errors import SegmentError
 from lidar2xodr.extraction.guide import build_guide
+from lidar2xodr.extraction.lane_matching import profile_widths_m
 from lidar2xodr.extraction.reference_line import (
     _on_their_line,
     measure_lane_widths,
     offsets_to_reference,
     on_the_driven_road,
-    profile_widths_m,
     robust_local_fit,
     weighted_median,
     without_jumps,

@@ -332,11 +332,18 @@ def _ground_score(
     return score
 
 
-def border_grid_m(lanes: int, lane_width_m: float, right_lane_width_m: float) -> FloatArray:
-    """Offsets (n + 1,) of the borders 0..n to the right of border 0 (m): every lane
-    ``lane_width_m`` wide, the rightmost ``right_lane_width_m`` (the profile's rules)."""
+def profile_widths_m(lanes: int, lane_width_m: float, right_lane_width_m: float) -> FloatArray:
+    """The profile's width (n,) of each lane from the left: the rightmost lane
+    ``right_lane_width_m``, the others ``lane_width_m``."""
     widths = np.full(lanes, lane_width_m)
     widths[-1] = right_lane_width_m
+    return widths
+
+
+def border_grid_m(lanes: int, lane_width_m: float, right_lane_width_m: float) -> FloatArray:
+    """Offsets (n + 1,) of the borders 0..n to the right of border 0 (m), lanes as
+    :func:`profile_widths_m`."""
+    widths = profile_widths_m(lanes, lane_width_m, right_lane_width_m)
     return np.concatenate([[0.0], np.cumsum(widths)])
 
 

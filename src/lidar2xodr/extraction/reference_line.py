@@ -27,7 +27,7 @@ from scipy.spatial import cKDTree
 from lidar2xodr.errors import SegmentError
 from lidar2xodr.extraction.ground import GroundPlanes
 from lidar2xodr.extraction.guide import Guide
-from lidar2xodr.extraction.lane_matching import border_grid_m
+from lidar2xodr.extraction.lane_matching import profile_widths_m
 from lidar2xodr.extraction.linking import markings_centres
 from lidar2xodr.geometry import Polyline
 from lidar2xodr.model import FloatArray, Marking, Pass, PoseSeries, Transform
@@ -67,7 +67,7 @@ def lane_widths(
     """Measured widths (n,) of the lanes (NaN where unseen) and the widths to use: the
     measured ones within ``tolerance`` x the profile's, else the profile's
     (:func:`measure_lane_widths` for ``max_gap_m`` and ``min_samples``; the profile's widths:
-    :func:`profile_widths_m`)."""
+    :func:`.lane_matching.profile_widths_m`)."""
     border_st: dict[int, tuple[FloatArray, FloatArray]] = {}
     for chain, border in zip(chains, stripe_borders, strict=True):
         if border is not None:
@@ -84,12 +84,6 @@ def lane_widths(
     )
     usable = np.isfinite(measured) & (np.abs(measured - rules) <= tolerance * rules)
     return measured, np.where(usable, measured, rules)
-
-
-def profile_widths_m(lanes: int, lane_width_m: float, right_lane_width_m: float) -> FloatArray:
-    """The profile's width (n,) of each lane from the left: the rightmost lane
-    ``right_lane_width_m``, the others ``lane_width_m``."""
-    return np.diff(border_grid_m(lanes, lane_width_m, right_lane_width_m))
 
 
 def driven_span(
