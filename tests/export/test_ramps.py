@@ -150,6 +150,12 @@ def test_reverse_and_split_keep_the_path() -> None:
     # (a negative s is not OpenDRIVE: the schema's minInclusive)
     _, after = split_plan(truth, 90.0 + 1e-14)
     assert after[0].s_m == 0.0
+    # and a rounding error before it: the piece starts at 0, not at 1e-14 (CARLA's parser
+    # crashed on such a road: no geometry at s = 0)
+    _, after = split_plan(truth, 90.0 - 1e-14)
+    assert after[0].s_m == 0.0
+    _, after = split_plan((*truth, replace(truth[0], s_m=180.0)), 90.0 - 1e-14)
+    assert after[0].s_m == 0.0 and after[1].s_m == pytest.approx(90.0)
 
 
 def test_a_path_needs_a_node() -> None:

@@ -211,7 +211,9 @@ def split_plan(
         if b <= s_m + 1e-9:
             before.append(geom)
         elif a >= s_m - 1e-9:
-            after.append(replace(geom, s_m=max(a - s_m, 0.0)))  # a piece starting at the cut: 0
+            # a piece starting at the cut starts the road at s = 0 exactly: CARLA's parser
+            # crashes on a road whose first geometry starts at 1e-14 (issue 14 item 3)
+            after.append(replace(geom, s_m=a - s_m if after else 0.0))
         else:
             k0, k1 = _curvatures(geom)
             cut = s_m - a
