@@ -38,6 +38,17 @@ from lidar2xodr.model.opendrive import (
 Coeffs4 = tuple[float, float, float, float]
 
 _GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(10)
+# Per-point work on long arrays (a whole chain's points) goes through in blocks of this many
+# points (:func:`blocks`), so that its temporaries stay bounded however long the drive is
+# (issue 18 item 2). Numerical, not tuning (not in the config).
+_POINT_BLOCK = 32768
+
+
+def blocks(count: int) -> list[slice]:
+    """Consecutive slices of at most ``_POINT_BLOCK`` of ``count`` points."""
+    return [slice(lo, lo + _POINT_BLOCK) for lo in range(0, count, _POINT_BLOCK)]
+
+
 _SPIRAL_PANEL_RAD = 0.2  # heading change per quadrature panel of a spiral
 _SPIRAL_PANEL_MAX_M = 20.0
 _CUBIC_PANELS = 64
@@ -227,15 +238,19 @@ def eval_cubics(records: Sequence[Cubic], s_m: ArrayLike, *, derivative: int = 0
     if not records:
         return np.zeros_like(s)
     starts = np.array([r.s_m for r in records])
-    index = np.clip(np.searchsorted(starts, s, side="right") - 1, 0, len(records) - 1)
-    coeffs = np.array([[r.a, r.b, r.c, r.d] for r in records])[index]
-    ds = s - starts[index]
+    table = np.array([[r.a, r.b, r.c, r.d] for r in records])
     for _ in range(derivative):
-        coeffs = coeffs[:, 1:] * np.arange(1, coeffs.shape[1])
-    out = np.zeros_like(s)
-    for col in range(coeffs.shape[1] - 1, -1, -1):
-        out = out * ds + coeffs[..., col]
-    return out
+        table = table[:, 1:] * np.arange(1, table.shape[1])
+    flat = s.reshape(-1)
+    out = np.zeros(len(flat))
+    for block in blocks(len(flat)):
+        index = np.clip(np.searchsorted(starts, flat[block], side="right") - 1, 0, len(records) - 1)
+        coeffs, ds = table[index], flat[block] - starts[index]
+        value = np.zeros(len(ds))
+        for col in range(coeffs.shape[1] - 1, -1, -1):
+            value = value * ds + coeffs[:, col]
+        out[block] = value
+    return out.reshape(s.shape)
 
 
 def lane_section_ends_m(road: Road) -> list[float]:

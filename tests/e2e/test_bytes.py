@@ -38,10 +38,13 @@ from lidar2xodr.simulation.simulate import simulate
 #: acceleration lane, not the last through lane: RMSE over all points 0.988 -> 0.400 m) and
 #: on the commit "Extraction: lane widths measured again without the members past a jump"
 #: (< 1 mm); both again on the commit "Extraction: the reference line's local fit does not
-#: extrapolate ..." (RMSE over all points unchanged to the millimetre).
+#: extrapolate ..." (RMSE over all points unchanged to the millimetre); both again on the
+#: commit "Export and matching: per-point work in blocks ..." (issue 18 item 2: arc lengths
+#: summed row by row instead of by a BLAS product, normal equations summed per block; every
+#: number of both maps within 1.4e-8 of the last recording).
 EXPECTED = {
-    ("worn_busy", 0.5, 21): "a6a2fcdad254523ce85c7c299823e117536ddb2c8d1ed51b35d62ee9d91c0c80",
-    ("ramps", 0.7, 22): "1f6833d6cf128105b34039d21ef7f45401983288f210fbf8ee8013715824ec2e",
+    ("worn_busy", 0.5, 21): "60a330919c74b3b684207d352a3c550392735a7297683efad5cd437bdd252e85",
+    ("ramps", 0.7, 22): "199f75b73b99f1bf47de24763c0869dbee5efed3aabc4107301c490189cf9552",
 }
 #: the libraries whose floats (or serialisation) the map depends on, as they were then: a
 #: new release of one moves the last digits of a map, so with others the hashes say nothing

@@ -130,6 +130,9 @@ def test_continuity_problems() -> None:
     )
     shifted = _with_road(doc, 0, plan_view=(replace(line, s_m=0.5), arc))
     assert "road 1: first geometry starts at s=0.5, not 0" in check_continuity(shifted)
+    # exactly 0, whatever the tolerance: CARLA's parser segfaults on a road starting at 1e-14
+    tiny = _with_road(doc, 0, plan_view=(replace(line, s_m=1.4e-14), arc))
+    assert "road 1: first geometry starts at s=1.4e-14, not 0" in check_continuity(tiny)
 
 
 def test_param_poly3_length_and_road_joints() -> None:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from lidar2xodr import geometry
 from lidar2xodr.config import ExportConfig
 from lidar2xodr.export import hermite
 from lidar2xodr.model import FloatArray
@@ -80,3 +81,33 @@ def _dense_design(knots: FloatArray, q: FloatArray) -> FloatArray:
     out[rows, 2 * k + 2] = -2 * t**3 + 3 * t**2
     out[rows, 2 * k + 3] = (t**3 - t**2) * h
     return out
+
+
+def test_per_point_results_do_not_depend_on_the_block_size(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Foot points and arc lengths go through in blocks (issue 18 item 2: bounded memory on
+    long chains); each point's result is its own, so blocks of 7 give the same bits as one
+    block (a BLAS product over the block would not). The fit's normal equations are summed
+    per block: the same to rounding."""
+    rng = np.random.default_rng(5)
+    knots = np.arange(0.0, 401.0, 40.0)
+    q = np.sort(rng.uniform(0.0, 400.0, 500))
+    data = np.stack([q, 20 * np.sin(q / 60)], axis=1) + rng.normal(0, 0.05, (500, 2))
+    w = np.ones(len(q))
+    values, slopes = hermite.hermite_fit(knots, q, data, w, bending_weight=BENDING_WEIGHT)
+    spline = hermite.Spline(knots, values, slopes, np.ones(len(knots), dtype=bool))
+
+    def per_point() -> tuple[FloatArray, ...]:
+        proj = hermite.project(spline, data, q)
+        arcs = hermite.arc_at(spline, proj.q, hermite.knot_arc(spline))
+        return proj.q, proj.lateral_m, proj.distance_m, arcs
+
+    whole = per_point()
+    monkeypatch.setattr("lidar2xodr.geometry._POINT_BLOCK", 7)
+    assert len(geometry.blocks(len(q))) == 72
+    for blocked, one in zip(per_point(), whole, strict=True):
+        assert np.array_equal(blocked, one)
+    values_7, slopes_7 = hermite.hermite_fit(knots, q, data, w, bending_weight=BENDING_WEIGHT)
+    np.testing.assert_allclose(values_7, values, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(slopes_7, slopes, rtol=0, atol=1e-11)

@@ -206,3 +206,19 @@ def test_main_road_kept_where_a_link_edge_is_nearer(crafted: synthetic.WayPoints
     np.testing.assert_array_equal(strict.edge_index, np.where(x < 300.0, *sorted(main)))
     loose = match(poses, net, branch_penalty_m=PARAMS.continuity_penalty_m)
     assert not set(loose.edge_index.tolist()) <= main
+
+
+def test_candidates_searched_in_blocks_give_the_same_match(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The candidate search goes through the timesteps in blocks (issue 18 item 2: bounded
+    memory on long drives): blocks of 13 timesteps give the match of one block, bit for bit."""
+    net = synthetic.network()
+    path = [(0.0, 0.0), (600.0, 0.0), (800.0, -30.0), (1000.0, -80.0)]
+    poses, _ = synthetic.drive(path, noise_m=0.3, yaw_noise_deg=0.5, seed=3)
+    whole = match(poses, net)
+    monkeypatch.setattr("lidar2xodr.geometry._POINT_BLOCK", 13)
+    blocked = match(poses, net)
+    assert len(poses) > 10 * 13
+    for name in ("time_ns", "edge_index", "distance_m", "heading_error_rad"):
+        assert np.array_equal(getattr(blocked, name), getattr(whole, name), equal_nan=True)

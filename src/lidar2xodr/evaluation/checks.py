@@ -271,7 +271,7 @@ def continuity_problems(
 
 def _road_continuity(road: Road, pos_tol: float, hdg_tol: float) -> Iterator[tuple[str, str]]:
     geoms = road.plan_view
-    if geoms and abs(geoms[0].s_m) > pos_tol:
+    if geoms and geoms[0].s_m != 0.0:  # exactly: CARLA's parser crashes on s = 1e-14
         yield LENGTH, f"road {road.id}: first geometry starts at s={geoms[0].s_m:g}, not 0"
     for k, geom in enumerate(geoms):
         where = f"road {road.id}: geometry s={geom.s_m:.3f}"

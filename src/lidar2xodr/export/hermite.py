@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 from scipy.linalg import solveh_banded
 from scipy.optimize import isotonic_regression
 
+from lidar2xodr.geometry import blocks
 from lidar2xodr.model import FloatArray, IntArray
 
 # Numerical constants, not tuning (not in ExportConfig): the band width that the matrix
@@ -151,8 +152,10 @@ def hermite_fit(
     """
     n = len(knots)
     normal = Normal.empty(2 * n, data.shape[1])
-    k, b = basis(knots, q)
-    normal.add_rows(2 * k, b, weights, data * weights[:, None])
+    for block in blocks(len(q)):
+        k, b = basis(knots, q[block])
+        w = weights[block]
+        normal.add_rows(2 * k, b, w, data[block] * w[:, None])
     start, coef = bending_rows(knots)
     normal.add_rows(start, coef, np.full(len(start), bending_weight))
     held: dict[int, FloatArray] = {}
@@ -219,10 +222,15 @@ def arc_deviation(arcs: FloatArray) -> FloatArray:
 
 def arc_at(spline: Spline, q: FloatArray, knot_arc_m: FloatArray) -> FloatArray:
     """Arc length of the spline from its start to ``q`` (``knot_arc_m``: (K+1,) at knots)."""
-    k, _, t = locate(spline.knots, q)
-    mono = monomials(spline)[k]
-    nodes = t[:, None] * (1 + _GL_NODES) / 2
-    return np.asarray(knot_arc_m[k] + _speed(mono, nodes) @ _GL_WEIGHTS * t / 2)
+    mono = monomials(spline)
+    out = np.empty(len(q))
+    for block in blocks(len(q)):
+        k, _, t = locate(spline.knots, q[block])
+        nodes = t[:, None] * (1 + _GL_NODES) / 2
+        # a row-wise sum, not BLAS: a row's result must not depend on the block's size
+        quadrature = (_speed(mono[k], nodes) * _GL_WEIGHTS).sum(axis=1)
+        out[block] = knot_arc_m[k] + quadrature * t / 2
+    return out
 
 
 def knot_arc(spline: Spline) -> FloatArray:
@@ -256,15 +264,25 @@ def project(spline: Spline, xy: FloatArray, q0: FloatArray) -> Projection:
     length re-parametrisation diverge.
     """
     q = np.clip(q0, spline.knots[0], spline.knots[-1])
+    for block in blocks(len(q)):
+        q[block] = _newton(spline, xy[block], q[block])
+    if bool(np.any(q[1:] < q[:-1])):
+        q = np.asarray(isotonic_regression(q).x, dtype=np.float64)
+    lateral, distance = np.empty(len(q)), np.empty(len(q))
+    for block in blocks(len(q)):
+        diff = xy[block] - hermite_eval(spline, q[block])
+        tangent = hermite_eval(spline, q[block], 1)
+        unit = tangent / np.linalg.norm(tangent, axis=1, keepdims=True)
+        lateral[block] = unit[:, 0] * diff[:, 1] - unit[:, 1] * diff[:, 0]
+        distance[block] = np.hypot(diff[:, 0], diff[:, 1])
+    return Projection(q, lateral, distance)
+
+
+def _newton(spline: Spline, xy: FloatArray, q: FloatArray) -> FloatArray:
+    """Two Newton steps of the foot parameters ``q`` of ``xy``, within the knots."""
     for _ in range(2):
         diff = hermite_eval(spline, q) - xy
         tangent = hermite_eval(spline, q, 1)
         q = q - (diff * tangent).sum(axis=1) / np.maximum((tangent**2).sum(axis=1), 1e-12)
         q = np.clip(q, spline.knots[0], spline.knots[-1])
-    if bool(np.any(q[1:] < q[:-1])):
-        q = np.asarray(isotonic_regression(q).x, dtype=np.float64)
-    diff = xy - hermite_eval(spline, q)
-    tangent = hermite_eval(spline, q, 1)
-    unit = tangent / np.linalg.norm(tangent, axis=1, keepdims=True)
-    lateral = unit[:, 0] * diff[:, 1] - unit[:, 1] * diff[:, 0]
-    return Projection(q, lateral, np.hypot(diff[:, 0], diff[:, 1]))
+    return q

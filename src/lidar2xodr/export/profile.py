@@ -16,12 +16,11 @@ from numpy.typing import ArrayLike
 from scipy.spatial import cKDTree
 
 from lidar2xodr.export.hermite import Normal, Spline, basis, monomials
-from lidar2xodr.geometry import sample_geometry
+from lidar2xodr.geometry import blocks, sample_geometry
 from lidar2xodr.model import FloatArray
 from lidar2xodr.model.opendrive import Cubic, ParamPoly3, PlanGeometry
 
 _COEFF_EQUAL = 1e-9  # float equality of record coefficients, not tuning (not in ExportConfig)
-_PROJECT_BLOCK = 32768  # numerical: points projected onto the plan view at once
 
 
 def fit_profile(
@@ -47,8 +46,9 @@ def fit_profile(
     row = np.ones_like(s) if scale is None else np.asarray(scale, dtype=np.float64)
     n = len(knots)
     normal = Normal.empty(2 * n, 1)
-    k, b = basis(knots, s)
-    normal.add_rows(2 * k, b, row**2, (row * z)[:, None])
+    for block in blocks(len(s)):
+        k, b = basis(knots, s[block])
+        normal.add_rows(2 * k, b, row[block] ** 2, (row[block] * z[block])[:, None])
     reg = np.full(n, pull_scale**2)
     normal.add_rows(2 * np.arange(n) + 1, np.ones((n, 1)), reg)
     if n > 2:
@@ -136,20 +136,17 @@ def project_to_plan(
     data of the superelevation and width profiles (paper III-H).
 
     Nearest sample of the plan view sampled every ``step_m``, then two along-track
-    corrections. The points go through in blocks of ``_PROJECT_BLOCK``: each point's
-    result is its own, and the temporaries of all the border points of a 50 km chain at
-    once made the export's peak memory grow with the drive (issue 18).
+    corrections. The points go through in blocks (:func:`lidar2xodr.geometry.blocks`):
+    each point's result is its own, and the temporaries of all the border points of a 50 km
+    chain at once made the export's peak memory grow with the drive (issue 18).
     """
     pts = np.asarray(points_m, dtype=np.float64)[:, :2]
     dense_s = np.linspace(0.0, length_m, max(int(np.ceil(length_m / step_m)), 1) + 1)
     x, y, _ = sample_sorted(geometries, dense_s)
     tree = cKDTree(np.stack([x, y], axis=1))
     s_out, t_out = np.empty(len(pts)), np.empty(len(pts))
-    for start in range(0, len(pts), _PROJECT_BLOCK):
-        block = pts[start : start + _PROJECT_BLOCK]
-        s_out[start : start + len(block)], t_out[start : start + len(block)] = _project_block(
-            geometries, length_m, block, tree, dense_s
-        )
+    for block in blocks(len(pts)):
+        s_out[block], t_out[block] = _project_block(geometries, length_m, pts[block], tree, dense_s)
     return s_out, t_out
 
 

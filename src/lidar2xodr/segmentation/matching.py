@@ -52,6 +52,7 @@ import numpy as np
 import shapely
 
 from lidar2xodr.geo import LocalFrame, yaw_of
+from lidar2xodr.geometry import blocks
 from lidar2xodr.model import FloatArray, IntArray, OsmEdge, OsmNetwork, PoseSeries
 
 log = logging.getLogger(__name__)
@@ -215,31 +216,67 @@ def _candidates(
     lines = shapely.linestrings(coords[usable].reshape(-1, 2, 2))
     tree = shapely.STRtree(lines)
     xy = poses.position_m[:, :2]
-    pairs = tree.query(shapely.points(xy), predicate="dwithin", distance=radius_m)
-    step, edge = pairs[0].astype(np.int64), usable[pairs[1]].astype(np.int64)
-    distance = _point_segment_distance(xy[step], coords[edge])
-    yaw = yaw_of(poses.rotation_xyzw)[step]
-    edge_heading = np.arctan2(coords[edge, 3] - coords[edge, 1], coords[edge, 2] - coords[edge, 0])
-    heading_error = _wrap(edge_heading - yaw)
-    keep = (np.abs(heading_error) <= heading_tolerance_rad) & (distance <= radius_m)
-    step, edge, distance, heading_error, yaw = (
-        step[keep],
-        edge[keep],
-        distance[keep],
-        heading_error[keep],
-        yaw[keep],
+    yaw_all = yaw_of(poses.rotation_xyzw)
+    parts = []
+    for block in blocks(n):
+        pairs = tree.query(shapely.points(xy[block]), predicate="dwithin", distance=radius_m)
+        step = pairs[0].astype(np.int64) + block.start
+        edge = usable[pairs[1]].astype(np.int64)
+        parts.append(
+            _scored(
+                step,
+                edge,
+                xy[step],
+                yaw_all[step],
+                coords[edge],
+                radius_m=radius_m,
+                heading_tolerance_rad=heading_tolerance_rad,
+                distance_weight=distance_weight,
+                heading_weight_m_per_rad=heading_weight_m_per_rad,
+                along_weight=along_weight,
+            )
+        )
+    step, edge, cost, distance, heading_error = (
+        np.concatenate(c) for c in zip(*parts, strict=True)
     )
-    outside = _outside_along_m(xy[step], yaw, coords[edge])
-    cost = (
-        distance_weight * distance
-        + heading_weight_m_per_rad * np.abs(heading_error)
-        + along_weight * outside
-    )
-    order = np.lexsort((edge, step))
-    step, edge, cost = step[order], edge[order], cost[order]
     offsets = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(np.bincount(step, minlength=n), out=offsets[1:])
-    return _Candidates(offsets, edge, cost, distance[order], heading_error[order])
+    return _Candidates(offsets, edge, cost, distance, heading_error)
+
+
+def _scored(
+    step: IntArray,
+    edge: IntArray,
+    xy: FloatArray,
+    yaw: FloatArray,
+    segments: FloatArray,
+    *,
+    radius_m: float,
+    heading_tolerance_rad: float,
+    distance_weight: float,
+    heading_weight_m_per_rad: float,
+    along_weight: float,
+) -> tuple[IntArray, IntArray, FloatArray, FloatArray, FloatArray]:
+    """The pairs (timestep, edge) of one block of timesteps that pass the gate, with their
+    scores (rules 1-3), sorted by timestep, then edge."""
+    distance = _point_segment_distance(xy, segments)
+    edge_heading = np.arctan2(segments[:, 3] - segments[:, 1], segments[:, 2] - segments[:, 0])
+    heading_error = _wrap(edge_heading - yaw)
+    keep = (np.abs(heading_error) <= heading_tolerance_rad) & (distance <= radius_m)
+    outside = _outside_along_m(xy[keep], yaw[keep], segments[keep])
+    cost = (
+        distance_weight * distance[keep]
+        + heading_weight_m_per_rad * np.abs(heading_error[keep])
+        + along_weight * outside
+    )
+    order = np.lexsort((edge[keep], step[keep]))
+    return (
+        step[keep][order],
+        edge[keep][order],
+        cost[order],
+        distance[keep][order],
+        heading_error[keep][order],
+    )
 
 
 def _point_segment_distance(xy: FloatArray, segments: FloatArray) -> FloatArray:
@@ -373,19 +410,22 @@ def _decode_run(
     """Min-sum decoding of one run; writes the chosen candidate position into ``chosen``."""
     first, stop = run
     accumulated = candidates.cost[candidates.at(first)].copy()
-    back: list[IntArray] = []
+    # back pointers of all the run's candidates in one array (one per candidate, at its
+    # position): an array per timestep cost ~100 B of overhead each, 15 MB on a 50 km drive
+    base = int(candidates.offsets[first])
+    back = np.zeros(int(candidates.offsets[stop]) - base, dtype=np.int64)
     for t in range(first + 1, stop):
         previous = candidates.edge[candidates.at(t - 1)]
         current = candidates.edge[candidates.at(t)]
         total = accumulated[:, None] + transitions.matrix(previous, current)
         best = np.argmin(total, axis=0)
-        back.append(best)
+        back[candidates.offsets[t] - base : candidates.offsets[t + 1] - base] = best
         accumulated = total[best, np.arange(current.size)] + candidates.cost[candidates.at(t)]
     position = int(np.argmin(accumulated))
     for t in range(stop - 1, first - 1, -1):
         chosen[t] = candidates.offsets[t] + position
         if t > first:
-            position = int(back[t - first - 1][position])
+            position = int(back[candidates.offsets[t] - base + position])
 
 
 def _result(time_ns: IntArray, chosen: IntArray, candidates: _Candidates) -> MatchResult:
