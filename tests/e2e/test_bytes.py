@@ -41,10 +41,12 @@ from lidar2xodr.simulation.simulate import simulate
 #: extrapolate ..." (RMSE over all points unchanged to the millimetre); both again on the
 #: commit "Export and matching: per-point work in blocks ..." (issue 18 item 2: arc lengths
 #: summed row by row instead of by a BLAS product, normal equations summed per block; every
-#: number of both maps within 1.4e-8 of the last recording).
+#: number of both maps within 1.4e-8 of the last recording), and on the commit "Extraction:
+#: lane widths measured on the matched stripes' guide ..." (worn/busy RMSE over all points
+#: 0.078 -> 0.066 m, lane borders 0.067 -> 0.056 m; the ramps map's figures unchanged).
 EXPECTED = {
-    ("worn_busy", 0.5, 21): "60a330919c74b3b684207d352a3c550392735a7297683efad5cd437bdd252e85",
-    ("ramps", 0.7, 22): "199f75b73b99f1bf47de24763c0869dbee5efed3aabc4107301c490189cf9552",
+    ("worn_busy", 0.5, 21): "e459f2677fd24865abb9fbea6a06583210c4659c3a777347ba25ef7bb3f30861",
+    ("ramps", 0.7, 22): "ba76411ba8cfa608ad1e9eaa11a6d8f84954aba2401159a367670175df808926",
 }
 #: the libraries whose floats (or serialisation) the map depends on, as they were then: a
 #: new release of one moves the last digits of a map, so with others the hashes say nothing

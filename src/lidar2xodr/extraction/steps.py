@@ -359,9 +359,11 @@ def reference_line(
     widths are measured again without them (a member a metre off a border made a lane 0.5 m
     wider, and the whole line followed: sweep seed 3, drive 3)."""
 
-    def widths_of(chains: Chains, borders: Sequence[int | None]) -> tuple[FloatArray, FloatArray]:
+    def widths_of(
+        guide: Guide, chains: Chains, borders: Sequence[int | None]
+    ) -> tuple[FloatArray, FloatArray]:
         return lane_widths(
-            first,
+            guide,
             markings=found,
             chains=chains,
             stripe_borders=borders,
@@ -373,7 +375,7 @@ def reference_line(
             tolerance=params.lane_width_tolerance,
         )
 
-    _, widths = widths_of(chains, match.stripe_borders)
+    _, widths = widths_of(first, chains, match.stripe_borders)
     chains, borders = without_jumps(
         markings=found,
         chains=chains,
@@ -383,9 +385,9 @@ def reference_line(
         max_jump_m=params.reference_max_jump_m,
         reach_m=params.reference_jump_reach_m,
     )
-    measured, widths = widths_of(chains, borders)
-    # The first guide had to be built from every marking; the reference line is placed on
-    # the guide rebuilt from the matched stripes (free of stray markings at the segment start).
+    # The first guide had to be built from every marking; the widths and the reference line
+    # are measured on the guide rebuilt from the matched stripes (free of stray markings at
+    # the segment start, which bent the first one 0.5 m over 80 m: sweep seed 3, drive 3)
     final = matched_guide(
         markings=found,
         chains=chains,
@@ -399,6 +401,7 @@ def reference_line(
         step_m=params.guide_step_m,
         track=track,
     )
+    measured, widths = widths_of(final, chains, borders)
     span = driven_span(
         final,
         poses=data.poses,
