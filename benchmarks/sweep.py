@@ -17,7 +17,10 @@ reconcile and export steps alone. The rows go to ``OUT/drives-reexport.jsonl``.
 of drive; the workspaces of a few sweeps filled this machine's disk).
 ``--scenarios`` restricts the drives to some scenarios (in turn); ``--osm-noise-m LO HI``
 draws the OSM nodes' error from that range instead of 1-3 m (``0 0.5``: OSM within 0.5 m of
-the truth, where the ramp floor of issue 14 applies).
+the truth, where the ramp floor of issue 14 applies). ``--gnss-bias-sigma-m S`` gives the
+GNSS/INS a slow bias of standard deviation S instead of the simulator's 0.05 m (an ADMA-class
+±5 cm; 0.015 is RTK-class): a single drive's map cannot beat its own GNSS bias, so this
+separates what the method adds from what the poses bring.
 """
 
 from __future__ import annotations
@@ -56,10 +59,12 @@ def drive_plan(
     *,
     scenarios: tuple[str, ...] = SCENARIOS,
     osm_noise_m: tuple[float, float] | None = None,
+    gnss_bias_sigma_m: float | None = None,
 ) -> Scenario:
     """The ``index``-th drive of the sweep: a scenario varied by its own random draws (the
     scenarios in turn; ``osm_noise_m``: the OSM nodes' error range instead of the
-    simulator's 1-3 m)."""
+    simulator's 1-3 m; ``gnss_bias_sigma_m``: the GNSS's slow bias instead of the
+    scenario's)."""
     rng = np.random.default_rng([master_seed, index])
     name = scenarios[index % len(scenarios)]
     length_km = float(np.round(rng.uniform(3.0, 5.0), 1))
@@ -81,7 +86,10 @@ def drive_plan(
             changes.append((float(fraction) * road.length_m, target))
             lane = target
     drive = replace(base.drive, start_lane=start, lane_changes=tuple(changes))
-    return replace(base, road=road, drive=drive)
+    gnss = base.gnss
+    if gnss_bias_sigma_m is not None:
+        gnss = replace(gnss, bias_sigma_m=gnss_bias_sigma_m)
+    return replace(base, road=road, drive=drive, gnss=gnss)
 
 
 def judge(xodr: Path, truth: Path, osm: Path) -> dict[str, Any]:
@@ -164,8 +172,15 @@ def run_drive(
     *,
     scenarios: tuple[str, ...] = SCENARIOS,
     osm_noise_m: tuple[float, float] | None = None,
+    gnss_bias_sigma_m: float | None = None,
 ) -> dict[str, Any]:
-    scenario = drive_plan(index, master_seed, scenarios=scenarios, osm_noise_m=osm_noise_m)
+    scenario = drive_plan(
+        index,
+        master_seed,
+        scenarios=scenarios,
+        osm_noise_m=osm_noise_m,
+        gnss_bias_sigma_m=gnss_bias_sigma_m,
+    )
     folder = out / f"drive{index:03d}-{scenario.name}"
     sim = folder / "sim"
     start = time.perf_counter()
@@ -311,6 +326,11 @@ def main() -> None:
         help="OSM node error range (m) instead of the simulator's 1-3 m (e.g. 0 0.5: OSM "
         "within 0.5 m of the truth, the issue 14 ramp floor).",
     )  # fmt: skip
+    parser.add_argument(
+        "--gnss-bias-sigma-m", type=float, metavar="S",
+        help="Slow GNSS bias (m, 1 sigma) instead of the simulator's 0.05 (e.g. 0.015: "
+        "RTK-class).",
+    )  # fmt: skip
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     log_path = args.out / "drives.jsonl"
@@ -332,6 +352,7 @@ def main() -> None:
             row = run_drive(
                 index, args.seed, args.out, args.jobs, scenarios=tuple(args.scenarios),
                 osm_noise_m=tuple(args.osm_noise_m) if args.osm_noise_m else None,
+                gnss_bias_sigma_m=args.gnss_bias_sigma_m,
             )  # fmt: skip
             with log_path.open("a", encoding="utf-8") as log:
                 log.write(json.dumps(row) + "\n")
@@ -352,6 +373,8 @@ def main() -> None:
             options += " --scenarios " + " ".join(args.scenarios)
         if args.osm_noise_m:
             options += " --osm-noise-m {:g} {:g}".format(*args.osm_noise_m)
+        if args.gnss_bias_sigma_m is not None:
+            options += f" --gnss-bias-sigma-m {args.gnss_bias_sigma_m:g}"
         args.results.write_text(summary(rows, commit or "unknown", options), encoding="utf-8")
 
 
