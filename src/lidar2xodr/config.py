@@ -178,6 +178,7 @@ class ExtractionConfig(_Frozen):
     guide_link_min_m: float = 1.0  # III-G: shorter links between centres give no direction
     guide_link_max_m: float = 40.0  # III-G: longer links between centres give no direction
     guide_weight_max_m: float = 6.0  # III-G: direction weight: marking length up to this
+    edge_line_min_points: int = 4  # III-G: an edge marking with fewer keeps its median centre
     guide_step_m: float = 1.0  # III-G: grid step the guide's heading is integrated on
     # lane_matching.py (III-G)
     ground_extent_sample_points: int = 10_000  # III-G: asphalt returns sampled for the extent

@@ -43,10 +43,12 @@ from lidar2xodr.simulation.simulate import simulate
 #: summed row by row instead of by a BLAS product, normal equations summed per block; every
 #: number of both maps within 1.4e-8 of the last recording), and on the commit "Extraction:
 #: lane widths measured on the matched stripes' guide ..." (worn/busy RMSE over all points
-#: 0.078 -> 0.066 m, lane borders 0.067 -> 0.056 m; the ramps map's figures unchanged).
+#: 0.078 -> 0.066 m, lane borders 0.067 -> 0.056 m; the ramps map's figures unchanged), and
+#: on the commit "Extraction: edge lines placed from their road side ..." (worn/busy 0.066 ->
+#: 0.071 m, borders 0.056 -> 0.058 m; ramps 0.400 -> 0.396 m).
 EXPECTED = {
-    ("worn_busy", 0.5, 21): "e459f2677fd24865abb9fbea6a06583210c4659c3a777347ba25ef7bb3f30861",
-    ("ramps", 0.7, 22): "ba76411ba8cfa608ad1e9eaa11a6d8f84954aba2401159a367670175df808926",
+    ("worn_busy", 0.5, 21): "443252ae0e76dc531277d64c9f4ea9c1873e00aaac879231809da97347ef98a7",
+    ("ramps", 0.7, 22): "b81e4fd07bca6d9cdf9b06a41a79a44389d61bb8317691d6c7daadf6d733f17a",
 }
 #: the libraries whose floats (or serialisation) the map depends on, as they were then: a
 #: new release of one moves the last digits of a map, so with others the hashes say nothing

@@ -250,6 +250,7 @@ def run_extraction(
             markings,
             chains,
             match,
+            kinds=kinds,
             planes=planes,
             track=track,
             data=data,

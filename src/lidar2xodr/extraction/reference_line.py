@@ -18,7 +18,7 @@ from __future__ import annotations
 import itertools
 import logging
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -37,6 +37,8 @@ log = logging.getLogger(__name__)
 _MAD_TO_SIGMA = 1.4826  # not tuning: a normal distribution's sigma per median absolute deviation
 _HALF_TOLERANCE = 1e-9  # not tuning: cumulated weights this close to half are half (rounding)
 _TRACK_STEP_M = 5.0  # numerical: track points this far apart: a tangent free of GNSS noise
+# not tuning: the 90 % (10 %) quantile of a uniform band lies 0.4 of its width from its middle
+_EDGE_QUANTILE_FROM_MIDDLE = 0.4
 
 
 @dataclass(frozen=True, slots=True)
@@ -49,6 +51,49 @@ class ReferenceLine:
     full_reference_m: FloatArray
     borders_m: dict[int, FloatArray]
     residual_m: float
+
+
+def edge_lines_from_the_road_side(
+    markings: Sequence[Marking],
+    chains: Sequence[Sequence[int]],
+    stripe_borders: Sequence[int | None],
+    *,
+    lanes: int,
+    edge_width_m: float,
+    min_points: int,
+) -> list[Marking]:
+    """The markings with those of the edge lines (borders 0 and ``lanes``) placed from the
+    side of their points towards the road (paper III-G, beyond the paper).
+
+    Beyond an edge line without shoulder lies the verge, whose returns can be as bright as
+    paint and join the line's cluster: on the simulator's curvy roads the right edge line's
+    markings came out 5.6 cm outward (median across, RTK-class poses), the other borders'
+    within 0.5 cm. The road side is asphalt, dark, so its quantile is clean. For a uniform
+    band of ``edge_width_m`` the 90 % quantile of the points across lies 0.4 of the width
+    inside the band's edge from its centre; the centre is that quantile (10 % for the left
+    edge, whose road lies to its right) moved back by 0.4 x ``edge_width_m``. Markings with
+    fewer than ``min_points`` points keep their centre.
+    """
+    out = list(markings)
+    for chain, border in zip(chains, stripe_borders, strict=True):
+        if border not in (0, lanes):
+            continue
+        road_side = -1.0 if border == 0 else 1.0  # left normal: the road is on its left
+        for i in chain:
+            out[i] = _placed_from(out[i], road_side, edge_width_m, min_points)
+    return out
+
+
+def _placed_from(marking: Marking, road_side: float, width_m: float, min_points: int) -> Marking:
+    if marking.points_m.shape[0] < min_points:
+        return marking
+    d = marking.direction
+    side = np.array([-d[1], d[0], 0.0])
+    side /= max(float(np.linalg.norm(side)), 1e-12)
+    across = (marking.points_m - marking.centre_m) @ side
+    inner = float(np.quantile(across, 0.5 + road_side * _EDGE_QUANTILE_FROM_MIDDLE))
+    offset = inner - road_side * _EDGE_QUANTILE_FROM_MIDDLE * width_m
+    return replace(marking, centre_m=marking.centre_m + offset * side)
 
 
 def lane_widths(

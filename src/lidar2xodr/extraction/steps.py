@@ -42,6 +42,7 @@ from lidar2xodr.extraction.reference_line import (
     ReferenceLine,
     dense_reference,
     driven_span,
+    edge_lines_from_the_road_side,
     lane_widths,
     on_the_driven_road,
     without_jumps,
@@ -347,6 +348,7 @@ def reference_line(
     chains: Chains,
     match: LaneMatch,
     *,
+    kinds: Sequence[str],
     planes: GroundPlanes,
     track: Track,
     data: SegmentData,
@@ -357,7 +359,21 @@ def reference_line(
     line (:mod:`.reference_line`), placed on the guide rebuilt from the matched stripes,
     without the members of a chain beyond a jump off its line (:func:`without_jumps`); the
     widths are measured again without them (a member a metre off a border made a lane 0.5 m
-    wider, and the whole line followed: sweep seed 3, drive 3)."""
+    wider, and the whole line followed: sweep seed 3, drive 3). The edge lines' markings
+    (``kinds`` of the stripes not ``dashed``) are placed from their road side first
+    (:func:`.reference_line.edge_lines_from_the_road_side`)."""
+    edges = [
+        border if kind != "dashed" else None
+        for border, kind in zip(match.stripe_borders, kinds, strict=True)
+    ]
+    found = edge_lines_from_the_road_side(
+        found,
+        chains,
+        edges,
+        lanes=match.lanes,
+        edge_width_m=profile.markings.edge_width_m,
+        min_points=params.edge_line_min_points,
+    )
 
     def widths_of(
         guide: Guide, chains: Chains, borders: Sequence[int | None]
