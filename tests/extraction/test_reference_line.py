@@ -9,10 +9,12 @@ import pytest
 
 from lidar2xodr.config import ExtractionConfig, load_profile
 from lidar2xodr.errors import SegmentError
+from lidar2xodr.extraction.clustering import marking_from_points
 from lidar2xodr.extraction.guide import build_guide
 from lidar2xodr.extraction.lane_matching import profile_widths_m
 from lidar2xodr.extraction.reference_line import (
     _on_their_line,
+    edge_lines_from_the_road_side,
     measure_lane_widths,
     offsets_to_reference,
     on_the_driven_road,
@@ -235,3 +237,29 @@ def test_a_lone_chain_is_never_cut() -> None:
     markings, chains, _ = _edge_into_clutter()
     kept, _ = _jumps(markings, [chains[0]], [0], _track())
     assert kept == (tuple(chains[0]),)
+
+
+def test_edge_lines_are_placed_from_their_road_side() -> None:
+    """Verge returns beside an edge line without shoulder join its cluster (paper III-G,
+    beyond the paper): a 0.30 m line at t = 0 with bright verge points up to 0.30 m beyond
+    it. The median across leans 4-6 cm into the verge; the road-side quantile puts the
+    line's centre within 1 cm. Left edge mirrored, separators and sparse markings kept."""
+    rng = np.random.default_rng(4)
+    paint = np.stack([rng.uniform(0, 6, 300), rng.uniform(-0.15, 0.15, 300), np.zeros(300)], 1)
+    verge = np.stack([rng.uniform(0, 6, 90), rng.uniform(-0.45, -0.15, 90), np.zeros(90)], 1)
+    direction = np.array([1.0, 0.0, 0.0])
+    right = marking_from_points(np.vstack([paint, verge]), direction, solid=True)
+    left = marking_from_points(np.vstack([paint, verge * [1, -1, 1]]), direction, solid=True)
+    sparse = marking_from_points(np.vstack([paint[:2], verge[:1]]), direction, solid=True)
+    assert right.centre_m[1] < -0.04 and left.centre_m[1] > 0.04  # the median's lean
+    markings = [left, right, right, sparse]
+    placed = edge_lines_from_the_road_side(
+        markings,
+        [(0,), (1,), (2,), (3,)],
+        [0, 3, 1, 3],
+        lanes=3,
+        edge_width_m=0.30,
+        min_points=ExtractionConfig().edge_line_min_points,
+    )
+    assert abs(placed[0].centre_m[1]) < 0.01 and abs(placed[1].centre_m[1]) < 0.01
+    assert placed[2] is right and placed[3] is sparse  # a separator; too few points
