@@ -44,11 +44,12 @@ from lidar2xodr.simulation.simulate import simulate
 #: number of both maps within 1.4e-8 of the last recording), and on the commit "Extraction:
 #: lane widths measured on the matched stripes' guide ..." (worn/busy RMSE over all points
 #: 0.078 -> 0.066 m, lane borders 0.067 -> 0.056 m; the ramps map's figures unchanged), and
-#: on the commit "Extraction: edge lines placed from their road side ..." (worn/busy 0.066 ->
-#: 0.071 m, borders 0.056 -> 0.058 m; ramps 0.400 -> 0.396 m).
+#: on the commits "Extraction: edge lines placed from their road side ..." and "... for
+#: the sample size" (worn/busy 0.066 -> 0.059 m, max 0.124 -> 0.089 m, borders 0.056 ->
+#: 0.054 m; ramps 0.400 -> 0.397 m).
 EXPECTED = {
-    ("worn_busy", 0.5, 21): "443252ae0e76dc531277d64c9f4ea9c1873e00aaac879231809da97347ef98a7",
-    ("ramps", 0.7, 22): "b81e4fd07bca6d9cdf9b06a41a79a44389d61bb8317691d6c7daadf6d733f17a",
+    ("worn_busy", 0.5, 21): "8f33eff365a9757443f3efab45c84484718813cf70d57061466cc02eb8bdae2b",
+    ("ramps", 0.7, 22): "4a2867496465c4381d7cd55ddcb40c751d097497e07506236436c79b7fd2ee71",
 }
 #: the libraries whose floats (or serialisation) the map depends on, as they were then: a
 #: new release of one moves the last digits of a map, so with others the hashes say nothing

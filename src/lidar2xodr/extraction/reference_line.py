@@ -6,7 +6,8 @@ axis are moved along the in-plane normal (road-plane normal x road direction) by
 offset of its border to the middle of lane 1 (the sum of lane widths between them, lane 1
 counted half; measured widths where both borders are seen, lanes between two seen borders
 sharing the span as the profile's widths do, else the profile's: the rightmost lane
-``right_lane_width_m``, the others ``lane_width_m``). The union
+``right_lane_width_m``, the others ``lane_width_m``; the edge lines' markings placed from
+their road side first, :func:`edge_lines_from_the_road_side`). The union
 is fitted by a robust local linear fit of ``t(s)`` and ``z(s)`` on the guide (:mod:`.guide`;
 two passes, outliers beyond 3 robust sigmas dropped): the guide carries the curvature, so
 the fit does not cut curves. The line is cut to the segment's passes, and points that
@@ -37,7 +38,7 @@ log = logging.getLogger(__name__)
 _MAD_TO_SIGMA = 1.4826  # not tuning: a normal distribution's sigma per median absolute deviation
 _HALF_TOLERANCE = 1e-9  # not tuning: cumulated weights this close to half are half (rounding)
 _TRACK_STEP_M = 5.0  # numerical: track points this far apart: a tangent free of GNSS noise
-# not tuning: the 90 % (10 %) quantile of a uniform band lies 0.4 of its width from its middle
+# not tuning: the road-side quantile of an edge marking's points across (0.5 +- this)
 _EDGE_QUANTILE_FROM_MIDDLE = 0.4
 
 
@@ -70,9 +71,9 @@ def edge_lines_from_the_road_side(
     markings came out 5.6 cm outward (median across, RTK-class poses), the other borders'
     within 0.5 cm. The road side is asphalt, dark, so its quantile is clean. For a uniform
     band of ``edge_width_m`` the 90 % quantile of the points across lies 0.4 of the width
-    inside the band's edge from its centre; the centre is that quantile (10 % for the left
-    edge, whose road lies to its right) moved back by 0.4 x ``edge_width_m``. Markings with
-    fewer than ``min_points`` points keep their centre.
+    from its middle (for n points on average (1 + 0.9 (n - 1)) / (n + 1) - 0.5 of it); the
+    centre is that quantile (10 % for the left edge, whose road lies to its right) moved back
+    by as much. Markings with fewer than ``min_points`` points keep their centre.
     """
     out = list(markings)
     for chain, border in zip(chains, stripe_borders, strict=True):
@@ -91,9 +92,14 @@ def _placed_from(marking: Marking, road_side: float, width_m: float, min_points:
     side = np.array([-d[1], d[0], 0.0])
     side /= max(float(np.linalg.norm(side)), 1e-12)
     across = (marking.points_m - marking.centre_m) @ side
-    inner = float(np.quantile(across, 0.5 + road_side * _EDGE_QUANTILE_FROM_MIDDLE))
-    offset = inner - road_side * _EDGE_QUANTILE_FROM_MIDDLE * width_m
-    return replace(marking, centre_m=marking.centre_m + offset * side)
+    share = 0.5 + road_side * _EDGE_QUANTILE_FROM_MIDDLE
+    inner = float(np.quantile(across, share))
+    # where numpy's (linear) quantile of n uniform points falls on average, as a share of
+    # the band from its middle: 0.4 for many points, 0.27 for five (the sample's extremes
+    # lie inside the band), so that sparse markings are not pulled towards the road
+    n = marking.points_m.shape[0]
+    expected = (1.0 + share * (n - 1)) / (n + 1) - 0.5
+    return replace(marking, centre_m=marking.centre_m + (inner - expected * width_m) * side)
 
 
 def lane_widths(
