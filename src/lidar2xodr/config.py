@@ -178,7 +178,6 @@ class ExtractionConfig(_Frozen):
     guide_link_min_m: float = 1.0  # III-G: shorter links between centres give no direction
     guide_link_max_m: float = 40.0  # III-G: longer links between centres give no direction
     guide_weight_max_m: float = 6.0  # III-G: direction weight: marking length up to this
-    edge_line_min_points: int = 4  # III-G: an edge marking with fewer keeps its median centre
     guide_step_m: float = 1.0  # III-G: grid step the guide's heading is integrated on
     # lane_matching.py (III-G)
     ground_extent_sample_points: int = 10_000  # III-G: asphalt returns sampled for the extent
@@ -202,6 +201,7 @@ class ExtractionConfig(_Frozen):
     lane_width_max_gap_m: float = 10.0  # III-G: border points this far beyond the other are unused
     lane_width_min_samples: int = 3  # III-G: fewer border points beside the other: not measured
     lane_width_tolerance: float = 0.15  # III-G: widths further off the profile's (share) are unused
+    edge_line_min_points: int = 4  # III-G: an edge marking with fewer keeps its median centre
     reference_sample_step_m: float = 1.0  # III-G: spacing of the points moved from a marking's axis
     reference_fit_min_points: int = 3  # III-G: stations with fewer points are interpolated
     reference_fit_passes: int = 2  # III-G: passes of the robust local line fit

@@ -348,7 +348,7 @@ def reference_line(
     chains: Chains,
     match: LaneMatch,
     *,
-    kinds: Sequence[str],
+    kinds: Sequence[MarkingClass],
     planes: GroundPlanes,
     track: Track,
     data: SegmentData,
