@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import re
 import shutil
+import time
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
@@ -16,13 +17,24 @@ from lidar2xodr.config import Config, load_config
 from lidar2xodr.errors import ExportError, InputError, SegmentError, WorkspaceError
 from lidar2xodr.model import SegmentResult, SegmentStatus, Trajectory
 from lidar2xodr.pipeline import _reconcile, export_workspace, segment_drive
-from lidar2xodr.pipeline.executor import SegmentOutcome, make_executor, run_segments
+from lidar2xodr.pipeline.executor import (
+    SegmentOutcome,
+    executor_session,
+    make_executor,
+    run_segments,
+)
 from lidar2xodr.pipeline.tasks import extract_task
 from lidar2xodr.reconcile import neighbours_of, off_by_lane
 from lidar2xodr.segmentation.reduce import height_mask
 from lidar2xodr.segmentation.workspace import Workspace
 from tests.segmentation import synthetic
-from tests.segmentation.tasks import first_only_task, mixed_task, ok_task
+from tests.segmentation.tasks import (
+    counted_task,
+    first_only_task,
+    mixed_task,
+    ok_task,
+    slow_task,
+)
 
 EXIT_PATH = [(0.05, 0.0), (600.0, 0.0), (800.0, -30.0), (1000.0, -80.0)]
 
@@ -257,6 +269,57 @@ def test_process_pool_and_dask_give_the_same_workspace_as_in_process(
     run_segments(dask, mixed_task, dask_workers=2)
     assert state(pool) == state(local)
     assert state(dask) == state(local)
+
+
+def runs_of(ws: Workspace) -> list[str]:
+    """The segment of every run of :func:`counted_task`, sorted."""
+    runs = ws.path / "runs"
+    return sorted(p.name.split(".")[0] for p in runs.iterdir()) if runs.exists() else []
+
+
+def test_a_pool_runs_each_segment_from_the_moment_it_is_written_once(
+    inputs: tuple[Path, Path], built: Path, tmp_path: Path
+) -> None:
+    """Issue 18 item 1: the segmentation hands every segment it writes to the pool, which
+    runs it beside the LiDAR stream; the run after takes those outcomes instead of running
+    the segments again, and the workspace is the one of an in-process run."""
+    bag, osm = inputs
+    local = copy_of(built, tmp_path, "local")
+    run_segments(local, counted_task, jobs=1)
+    written: list[str] = []
+    with executor_session(jobs=2) as executor:
+
+        def hand_over(location: str, segment_id: str) -> None:
+            written.append(segment_id)
+            executor.start(counted_task, location, segment_id)
+
+        config = load_config(profile="de_motorway")
+        ws = segment_drive([bag], osm, tmp_path / "early", config=config, on_segment=hand_over)
+        deadline = time.monotonic() + 60.0
+        while len(runs_of(ws)) < len(written) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert runs_of(ws) == sorted(written)  # all ran before the run below was asked
+        outcomes = run_segments(ws, counted_task, executor=executor)
+    assert sorted(written) == sorted(ws.segment_ids()) == sorted(outcomes)
+    assert runs_of(ws) == sorted(ws.segment_ids())  # once each
+    assert state(ws) == state(local)
+
+
+def test_segments_started_and_never_run_are_cancelled_with_the_session(
+    built: Path, tmp_path: Path
+) -> None:
+    ws = copy_of(built, tmp_path)
+    ids = ws.segment_ids() * 4  # more than two workers start before the session ends
+    with executor_session(jobs=2) as executor:
+        for segment_id in ids:
+            executor.start(slow_task, ws.location, segment_id)
+        deadline = time.monotonic() + 60.0
+        while not runs_of(ws) and time.monotonic() < deadline:  # the workers have begun
+            time.sleep(0.05)
+    assert 1 <= len(runs_of(ws)) < len(ids)
+    make_executor(jobs=1).start(slow_task, ws.location, ids[0])  # in-process: nothing starts
+    make_executor(jobs=2).start(slow_task, ws.location, ids[0])  # no session: nothing either
+    assert len(runs_of(ws)) < len(ids)
 
 
 def test_extract_task_runs_extraction_and_writes_the_result(

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import time
+import uuid
+from pathlib import Path
+
 import numpy as np
 
 from lidar2xodr.errors import SegmentError
@@ -42,3 +46,17 @@ def first_only_task(workspace_path: str, segment_id: str) -> SegmentOutcome:
     if segment_id != "w1-e0-f":
         raise SegmentError(f"{segment_id}: no marking cluster at 25 % or 20 %")
     return ok_task(workspace_path, segment_id)
+
+
+def counted_task(workspace_path: str, segment_id: str) -> SegmentOutcome:
+    """ok_task that leaves a file per run in ``runs/`` of the (local) workspace."""
+    runs = Path(workspace_path) / "runs"
+    runs.mkdir(exist_ok=True)
+    (runs / f"{segment_id}.{uuid.uuid4().hex}").touch()
+    return ok_task(workspace_path, segment_id)
+
+
+def slow_task(workspace_path: str, segment_id: str) -> SegmentOutcome:
+    """counted_task after half a second."""
+    time.sleep(0.5)
+    return counted_task(workspace_path, segment_id)

@@ -9,8 +9,9 @@ itself is in the steps (:mod:`~lidar2xodr.segmentation`, :mod:`~lidar2xodr.extra
   episodes fused with the INS (:mod:`~lidar2xodr.trajectory`, beyond the paper) -> map matching ->
   segments -> one streaming pass over the LiDAR that reduces each frame and routes it to its
   segment(s) -> the workspace.
-- :func:`build`: segments -> extraction of every segment (:mod:`.executor`, :mod:`.tasks`)
-  -> second pass for the segments reconciliation picks -> :func:`export_workspace`.
+- :func:`build`: segments -> extraction of every segment (:mod:`.executor`, :mod:`.tasks`;
+  a pool starts each as soon as it is written) -> second pass for the segments
+  reconciliation picks -> :func:`export_workspace`.
 
 Work already in the workspace is reused: segments whose definition and bags are unchanged
 keep their data (a drive added re-segments only the segments it drives, issue 16 item 5),
@@ -24,6 +25,7 @@ import logging
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import replace
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -43,7 +45,7 @@ from lidar2xodr.pipeline.tasks import (
     second_pass_inputs,
     shift_flag,
 )
-from lidar2xodr.segmentation.router import BagProgress, SegmentRouter
+from lidar2xodr.segmentation.router import BagProgress, SegmentRouter, SegmentWritten
 from lidar2xodr.segmentation.segments import MatchedDrive
 from lidar2xodr.segmentation.workspace import Workspace
 
@@ -76,6 +78,7 @@ def segment_drive(
     profile_from_osm: bool = False,
     force: bool = False,
     progress: Progress | None = None,
+    on_segment: SegmentWritten | None = None,
 ) -> Workspace:
     """Build the segment store of a drive (paper III-B, and III-C steps 2-3 while reading).
 
@@ -89,6 +92,7 @@ def segment_drive(
     ``base_frame`` is the vehicle frame the sensors are resolved to (issue 15). An existing
     workspace built from the same inputs is returned as it is, unless ``force``. With
     ``profile_from_osm`` the national profile is the one of the OSM country of the drive.
+    ``on_segment(workspace location, segment id)`` hears of each segment written.
     """
     from lidar2xodr.io.osm import read_osm
 
@@ -164,6 +168,7 @@ def segment_drive(
         poses={d.bag: d.poses for d in drives},
         extrinsics={b.name: b.extrinsic for b in read},
         params=config.segmentation,
+        on_written=on_segment,
     )
     try:
         for bag in read:
@@ -289,6 +294,7 @@ def build(
             profile_from_osm=profile_from_osm,
             force=force,
             progress=progress,
+            on_segment=partial(executor.start, extract_task),  # first pass beside the stream
         )
         times["segment"], clock = time.perf_counter() - clock, time.perf_counter()
         extracted = run_segments(

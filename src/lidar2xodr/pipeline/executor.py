@@ -7,7 +7,9 @@ machines open the workspace through its URL. Only the parent process writes the 
 (:func:`run_segments`), once per outcome as it arrives, so a run killed at any time resumes
 where it stopped. Outcomes arrive in completion order, which depends on the machine: nothing
 that decides the map may depend on it (STYLE.md 13); :func:`run_segments` returns them keyed
-by segment id.
+by segment id. A pool also takes single segments while the caller still works
+(:meth:`Executor.start`): the segmentation hands each segment over as it is written, so the
+first pass runs beside the LiDAR stream (issue 18 item 1).
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import time
 import uuid
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from contextlib import AbstractContextManager, contextmanager
 from dataclasses import dataclass, field, replace
 from multiprocessing import get_context
@@ -66,7 +69,15 @@ class Executor(Protocol):
     def run(
         self, task: SegmentTask, workspace: str, segment_ids: Sequence[str]
     ) -> Iterator[tuple[str, SegmentOutcome | Exception]]:
-        """(segment id, outcome or the exception it raised), in completion order."""
+        """(segment id, outcome or the exception it raised), in completion order; a segment
+        :meth:`start` began with the same task and workspace is not run again."""
+        ...
+
+    def start(self, task: SegmentTask, workspace: str, segment_id: str) -> None:
+        """Begin ``task`` on one segment now, beside the caller, if this executor can (a
+        pool inside its session); its outcome comes out of the next :meth:`run` of the same
+        task that includes the segment. Started and not run, it is cancelled when the
+        session ends. The others do nothing here: the segment waits for :meth:`run`."""
         ...
 
     def session(self, warm: Sequence[str] = ()) -> AbstractContextManager[None]:
@@ -92,6 +103,14 @@ class _Inline:
             except Exception as err:  # recorded as the segment's failure
                 yield segment_id, err
 
+    def start(self, task: SegmentTask, workspace: str, segment_id: str) -> None:
+        """In this process the caller would wait for it: the segment waits for run."""
+        del task, workspace, segment_id
+
+
+#: a started unit of work: (task, workspace, segment id)
+_Started = tuple[SegmentTask, str, str]
+
 
 class _Pool:
     """jobs=N: a local process pool (spawned workers: safe next to threads)."""
@@ -99,6 +118,7 @@ class _Pool:
     def __init__(self, jobs: int) -> None:
         self._jobs = jobs
         self._pool: ProcessPoolExecutor | None = None
+        self._started: dict[_Started, Future[SegmentOutcome]] = {}
 
     @contextmanager
     def session(self, warm: Sequence[str] = ()) -> Iterator[None]:
@@ -112,22 +132,45 @@ class _Pool:
                 yield
             finally:
                 self._pool = None
+                for future in self._started.values():  # a run that stopped early
+                    future.cancel()
+                self._started.clear()
+
+    def start(self, task: SegmentTask, workspace: str, segment_id: str) -> None:
+        """Submit now: the workers extract while the caller segments the rest of the
+        drive. A unit's outcome depends on its own inputs alone, so it is the same
+        whenever it runs (STYLE.md 13)."""
+        key = (task, workspace, segment_id)
+        if self._pool is None or key in self._started:
+            return
+        try:
+            self._started[key] = self._pool.submit(task, workspace, segment_id)
+        except (BrokenProcessPool, RuntimeError):  # run submits it again and reports why
+            return
 
     def run(
         self, task: SegmentTask, workspace: str, segment_ids: Sequence[str]
     ) -> Iterator[tuple[str, SegmentOutcome | Exception]]:
         if self._pool is not None:
-            yield from _on_pool(self._pool, task, workspace, segment_ids)
+            keys = [(task, workspace, s) for s in segment_ids]
+            started = {k[2]: self._started.pop(k) for k in keys if k in self._started}
+            yield from _on_pool(self._pool, task, workspace, segment_ids, started)
             return
         with ProcessPoolExecutor(self._jobs, mp_context=get_context("spawn")) as pool:
             yield from _on_pool(pool, task, workspace, segment_ids)
 
 
 def _on_pool(
-    pool: ProcessPoolExecutor, task: SegmentTask, workspace: str, segment_ids: Sequence[str]
+    pool: ProcessPoolExecutor,
+    task: SegmentTask,
+    workspace: str,
+    segment_ids: Sequence[str],
+    started: Mapping[str, Future[SegmentOutcome]] | None = None,
 ) -> Iterator[tuple[str, SegmentOutcome | Exception]]:
+    """The outcomes of ``task`` on the segments; those in ``started`` are already under way."""
+    started = started or {}
     futures: dict[Future[SegmentOutcome], str] = {
-        pool.submit(task, workspace, s): s for s in segment_ids
+        started.get(s) or pool.submit(task, workspace, s): s for s in segment_ids
     }
     try:
         for future in as_completed(futures):
@@ -181,6 +224,11 @@ class _Dask:
 
         with _dask_client(Client, LocalCluster, self._scheduler, self._workers) as client:
             yield from self._run_on(client, task, workspace, segment_ids)
+
+    def start(self, task: SegmentTask, workspace: str, segment_id: str) -> None:
+        """Dask runs segments in chunks (:func:`_chunks`: a task per segment costs the
+        scheduler 2-5 ms): the segment waits for run."""
+        del task, workspace, segment_id
 
     @staticmethod
     def _run_on(

@@ -5,7 +5,8 @@ belongs to every segment whose pass covers its stamp, from ``frame_lead_s`` befo
 start on, since the sensor looks ahead. Points above the sensor and beyond the road's width
 are dropped on the way (paper III-C steps 2-3). A segment is written to the workspace as soon
 as its last pass has ended, and the buffer of a pass that is not its segment's last goes to a
-spill file, so memory does not grow with the drive.
+spill file, so memory does not grow with the drive. ``on_written`` hears of each segment
+written, so its extraction can start while the stream goes on.
 """
 
 from __future__ import annotations
@@ -27,6 +28,8 @@ from lidar2xodr.segmentation.workspace import SegmentRecord, Workspace, read_npz
 
 #: ``progress(done_s, total_s)`` of one bag's LiDAR.
 BagProgress = Callable[[float, float], None]
+#: ``on_written(workspace location, segment id)``: a segment's data is in the workspace.
+SegmentWritten = Callable[[str, str], None]
 
 
 @dataclass(frozen=True, slots=True)
@@ -56,7 +59,8 @@ class _Buffer:
 class SegmentRouter:
     """Routes reduced LiDAR frames to segment buffers and writes each finished segment.
 
-    ``poses`` and ``extrinsics`` are per bag name (map-frame poses, base_link -> sensor).
+    ``poses`` and ``extrinsics`` are per bag name (map-frame poses, base_link -> sensor);
+    ``on_written`` is called with each segment once its data is written.
     """
 
     def __init__(
@@ -67,8 +71,10 @@ class SegmentRouter:
         poses: Mapping[str, PoseSeries],
         extrinsics: Mapping[str, Transform],
         params: SegmentationConfig,
+        on_written: SegmentWritten | None = None,
     ) -> None:
         self._store = store
+        self._on_written = on_written
         self._poses = poses
         self._params = params
         lead_ns = int(params.frame_lead_s * 1e9)
@@ -187,9 +193,10 @@ class SegmentRouter:
         return self._spill_dir
 
     def _write(self, segment: Segment, buffer: _Buffer) -> None:
-        parts = [read_npz(p) for p in buffer.spilled]
-        parts.append(_concatenated(buffer))
-        arrays = {k: np.concatenate([p[k] for p in parts]) for k in parts[-1]}
+        arrays = _concatenated(buffer)
+        if buffer.spilled:  # a segment of one pass (most) is not copied again
+            parts = [*(read_npz(p) for p in buffer.spilled), arrays]
+            arrays = {k: np.concatenate([p[k] for p in parts]) for k in arrays}
         poses, pose_pass = self._poses_of(segment)
         several = len(segment.passes) > 1
         data = SegmentData(
@@ -216,6 +223,8 @@ class SegmentRouter:
                 int(arrays["time_ns"].size),
             )
         )
+        if self._on_written is not None:
+            self._on_written(self._store.location, segment.id)
 
     def _poses_of(self, segment: Segment) -> tuple[PoseSeries, IntArray]:
         """The poses of every pass plus the margins (lead before, margin on both sides),
