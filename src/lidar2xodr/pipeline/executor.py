@@ -17,6 +17,7 @@ from __future__ import annotations
 import importlib
 import logging
 import os
+import threading
 import time
 import uuid
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -24,7 +25,8 @@ from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from contextlib import AbstractContextManager, contextmanager
 from dataclasses import dataclass, field, replace
-from multiprocessing import get_context
+from multiprocessing import get_all_start_methods, get_context
+from multiprocessing.context import BaseContext
 from typing import Any, Protocol
 
 from lidar2xodr.errors import InputError, SegmentError, WorkspaceError
@@ -113,7 +115,7 @@ _Started = tuple[SegmentTask, str, str]
 
 
 class _Pool:
-    """jobs=N: a local process pool (spawned workers: safe next to threads)."""
+    """jobs=N: a local process pool (workers from a fork server: safe next to threads)."""
 
     def __init__(self, jobs: int) -> None:
         self._jobs = jobs
@@ -124,13 +126,19 @@ class _Pool:
     def session(self, warm: Sequence[str] = ()) -> Iterator[None]:
         """One pool for every run inside: its workers start now and import ``warm``
         while this process goes on (segmenting), and the second pass reuses them."""
-        with ProcessPoolExecutor(self._jobs, mp_context=get_context("spawn")) as pool:
-            for _ in range(self._jobs):
-                pool.submit(warm_up, tuple(warm))
+        with ProcessPoolExecutor(self._jobs, mp_context=_workers_context(warm)) as pool:
+            # the first submit waits for the workers to be started (the fork server's
+            # imports): a thread waits for it, not this process's segmentation
+            starting = threading.Thread(
+                target=lambda: [pool.submit(warm_up, tuple(warm)) for _ in range(self._jobs)],
+                daemon=True,
+            )
+            starting.start()
             self._pool = pool
             try:
                 yield
             finally:
+                starting.join()
                 self._pool = None
                 for future in self._started.values():  # a run that stopped early
                     future.cancel()
@@ -156,8 +164,22 @@ class _Pool:
             started = {k[2]: self._started.pop(k) for k in keys if k in self._started}
             yield from _on_pool(self._pool, task, workspace, segment_ids, started)
             return
-        with ProcessPoolExecutor(self._jobs, mp_context=get_context("spawn")) as pool:
+        with ProcessPoolExecutor(self._jobs, mp_context=_workers_context(())) as pool:
             yield from _on_pool(pool, task, workspace, segment_ids)
+
+
+def _workers_context(warm: Sequence[str]) -> BaseContext:
+    """How a pool starts its workers: forked from a fresh server process that imported
+    ``warm`` once ("forkserver": no fork of this process and its threads; the import of
+    the extraction, 1.5 s of CPU with scikit-learn, is not paid again by every worker);
+    spawned where the platform has no fork."""
+    if "forkserver" not in get_all_start_methods():
+        return get_context("spawn")
+    context = get_context("forkserver")
+    # never empty: only then does the server get this process's sys.path; no effect once
+    # the server runs (it serves every pool of this process)
+    context.set_forkserver_preload([__name__, *warm])
+    return context
 
 
 def _on_pool(
