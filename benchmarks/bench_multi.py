@@ -36,11 +36,16 @@ _DAY_NS = 24 * 3_600_000_000_000
 LANES = (1, 2, 3, 2, 1, 3, 2, 1)
 
 
-def drive(seed: int, k: int, km: float) -> Scenario:
+def drive(seed: int, k: int, km: float, bias_sigma_m: float | None = None) -> Scenario:
+    """Drive ``k`` of road ``seed``; ``bias_sigma_m``: the GNSS's slow bias instead of the
+    simulator's (e.g. 0.015: RTK-class)."""
     base = get_scenario("gentle", seed=seed, length_km=km)
     start = base.drive.start_time_ns + k * 9 * _DAY_NS
     params = replace(base.drive, start_lane=LANES[k], start_time_ns=start)
-    return replace(base, drive=params, drive_seed_offset=k + 1)
+    gnss = base.gnss
+    if bias_sigma_m is not None:
+        gnss = replace(gnss, bias_sigma_m=bias_sigma_m)
+    return replace(base, drive=params, drive_seed_offset=k + 1, gnss=gnss)
 
 
 def combos(drives: int) -> list[tuple[int, ...]]:
@@ -53,14 +58,22 @@ def combos(drives: int) -> list[tuple[int, ...]]:
     return out
 
 
-def run(seed: int, km: float, drives: int, out: Path, *, reuse: bool) -> list[dict[str, float]]:
+def run(
+    seed: int,
+    km: float,
+    drives: int,
+    out: Path,
+    *,
+    reuse: bool,
+    bias_sigma_m: float | None = None,
+) -> list[dict[str, float]]:
     """``reuse``: keep single-drive maps already built (a drive alone never goes through the
     fusion, so its map is the same whatever the fusion does; its time is the recorded one)."""
     sims = []
     for k in range(drives):
         sim = out / f"s{seed}" / f"drive{k}"
         if not (sim / "ground_truth.xodr").exists():
-            simulate(drive(seed, k, km), sim)
+            simulate(drive(seed, k, km, bias_sigma_m), sim)
         sims.append(sim)
     truth = read_opendrive(sims[0] / "ground_truth.xodr")
     rows = []
@@ -137,13 +150,29 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("/tmp/bench_multi"))
     parser.add_argument("--results", type=Path, default=None)
     parser.add_argument("--reuse-singles", action="store_true", help=run.__doc__)
+    parser.add_argument(
+        "--gnss-bias-sigma-m",
+        type=float,
+        default=None,
+        metavar="S",
+        help="Slow GNSS bias (m, 1 sigma) instead of the simulator's (e.g. 0.015: RTK-class).",
+    )
     args = parser.parse_args()
     rows = [
         r
         for seed in args.seeds
-        for r in run(seed, args.km, args.drives, args.out, reuse=args.reuse_singles)
+        for r in run(
+            seed,
+            args.km,
+            args.drives,
+            args.out,
+            reuse=args.reuse_singles,
+            bias_sigma_m=args.gnss_bias_sigma_m,
+        )
     ]
-    sigma_m = get_scenario("gentle").gnss.bias_sigma_m
+    sigma_m = args.gnss_bias_sigma_m
+    if sigma_m is None:
+        sigma_m = get_scenario("gentle").gnss.bias_sigma_m
     commit = head_commit()
     lines = [
         "# Several drives, one map (`benchmarks/bench_multi.py`)",
