@@ -5,7 +5,8 @@ sensor (kept in ``benchmarks/work/speed``), then runs ``lidar2xodr build`` on it
 ``--repeat`` times in a fresh process (``--jobs``), from process start to map written, and
 reports the median wall time against the driving time, with the stage times of
 ``run_stats.json``. With ``--before SRC`` (the ``src`` folder of another checkout) the same
-builds run with that code too, for a before / after. Writes ``benchmarks/results/speed.md``.
+builds run with that code too, in turns with this commit's, for a before / after. Writes
+``benchmarks/results/speed.md``.
 Run on an idle machine: ``python benchmarks/bench_speed.py [--sensors mid70 horizon]
 [--length-km 4] [--repeat 3] [--jobs 2] [--before ../old/src]``.
 """
@@ -76,9 +77,14 @@ def main() -> None:
         codes: list[tuple[str, Path | None]] = [("this commit", None)]
         if args.before is not None:
             codes.insert(0, (f"before ({args.before})", args.before))
-        for name, src in codes:
-            runs = [_build(sim, args.jobs, src) for _ in range(args.repeat)]
-            rows.append(_row(sensor, name, runs))
+        # in turns, not one code after the other: this machine's speed drifts by up to
+        # 1.5 x within minutes, which would show as a difference between the codes
+        runs: dict[str, list[dict[str, Any]]] = {name: [] for name, _ in codes}
+        for _ in range(args.repeat):
+            for name, src in codes:
+                runs[name].append(_build(sim, args.jobs, src))
+        for name, _ in codes:
+            rows.append(_row(sensor, name, runs[name]))
             print(rows[-1], flush=True)
     commit = head_commit()
     before = f" --before {args.before}" if args.before is not None else ""
