@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import re
+import resource
 import shutil
 import time
 from collections.abc import Callable
@@ -23,6 +24,7 @@ from lidar2xodr.pipeline.executor import (
     make_executor,
     run_segments,
 )
+from lidar2xodr.pipeline.stats import run_stats
 from lidar2xodr.pipeline.tasks import extract_task
 from lidar2xodr.reconcile import neighbours_of, off_by_lane
 from lidar2xodr.segmentation.reduce import height_mask
@@ -224,6 +226,10 @@ def test_a_map_of_too_little_of_the_drive_is_not_written(built: Path, tmp_path: 
     assert 0 < report.converted_length_m < report.driven_length_m / 2
     assert report.bridged_length_m > 0  # the failed segments after the first, from OSM
     assert out.is_file()
+    # a worker's peak memory counts though the worker is no child of this process
+    own_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    assert run_stats(ws, report, {}).peak_memory_mb >= own_kb / 1024
+    assert run_stats(ws, report, {}, workers_peak_memory_kb=2**40).peak_memory_mb == 2**30
 
 
 class Killed(BaseException):
@@ -346,6 +352,7 @@ def test_extract_task_runs_extraction_and_writes_the_result(
     monkeypatch.setattr(extraction, "extract_segment", fake)  # stages imports it per call
     outcome = extract_task(str(ws.path), "w1-e0-f")
     assert outcome.status is SegmentStatus.DONE
+    assert 0 < outcome.peak_memory_kb <= resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     assert outcome.quality == {"stripes": 3}
     assert ws.read_result("w1-e0-f") is not None
     with pytest.raises(SegmentError, match="w5-e0-f: too few points"):

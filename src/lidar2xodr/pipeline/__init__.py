@@ -34,7 +34,13 @@ from lidar2xodr.errors import InputError
 from lidar2xodr.geo import trajectory_to_map, with_reported_sigma
 from lidar2xodr.model import LidarFrame, PoseEpisode, Segment, SegmentStatus
 from lidar2xodr.pipeline import inputs, stages
-from lidar2xodr.pipeline.executor import Progress, executor_session, run_segments, with_outcome
+from lidar2xodr.pipeline.executor import (
+    Progress,
+    SegmentOutcome,
+    executor_session,
+    run_segments,
+    with_outcome,
+)
 from lidar2xodr.pipeline.exporting import export_workspace
 from lidar2xodr.pipeline.scenario import write_drive_scenario
 from lidar2xodr.pipeline.stats import RunStats, run_stats, write_pose_episodes, write_run_stats
@@ -320,9 +326,10 @@ def build(
             for s in retry
             if force or before.get(s) != digests[s] or not store.has_result(s, second_pass=True)
         ]
+        second: dict[str, SegmentOutcome] = {}
         if again:
             log.info("%d segments again with their neighbours: %s", len(again), ", ".join(again))
-            run_segments(
+            second = run_segments(
                 store,
                 neighbour_task,
                 again,
@@ -364,6 +371,9 @@ def build(
         drivability_problems=len(problems),
         extracted=len(extracted),
         second_pass=len(again),
+        workers_peak_memory_kb=max(
+            (o.peak_memory_kb for o in (*extracted.values(), *second.values())), default=0
+        ),
     )
     write_run_stats(store, stats)
     return stats

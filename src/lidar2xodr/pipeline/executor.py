@@ -58,6 +58,9 @@ class SegmentOutcome:
     time_s: float = 0.0
     quality: Mapping[str, float | int | str] = field(default_factory=dict)
     flags: tuple[str, ...] = ()
+    #: peak resident memory of the process that ran it, when it ended (KB, ``ru_maxrss``):
+    #: the workers of a fork server or of Dask are not this process's children
+    peak_memory_kb: int = 0
 
 
 #: A unit of work: (workspace folder or fsspec URL, segment id) -> outcome; top-level and

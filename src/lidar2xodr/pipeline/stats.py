@@ -85,9 +85,12 @@ def run_stats(
     drivability_problems: int = 0,
     extracted: int = 0,
     second_pass: int = 0,
+    workers_peak_memory_kb: int = 0,
 ) -> RunStats:
     """The run's figures from the manifest, the export report and the stage times;
-    ``extracted``, ``second_pass``: segments run in this build's first and second pass."""
+    ``extracted``, ``second_pass``: segments run in this build's first and second pass;
+    the peak memory is the largest of this process, its children and the workers'
+    reported peaks (``workers_peak_memory_kb``)."""
     manifest = workspace.manifest()
     counts = dict.fromkeys(SegmentStatus, 0)
     for record in manifest.values():
@@ -106,6 +109,7 @@ def run_stats(
     peak_kb = max(
         resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
         resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss,
+        workers_peak_memory_kb,
     )
     return RunStats(
         segments=len(manifest),

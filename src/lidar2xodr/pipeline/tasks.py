@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import resource
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import replace
@@ -56,7 +57,7 @@ def _extract(workspace_path: str, segment_id: str, *, with_neighbours: bool) -> 
     outcome = first_pass_outcome(result, time_s=time.perf_counter() - start_s)
     if moved:
         outcome = replace(outcome, flags=(*outcome.flags, shift_flag(shift)))
-    return outcome
+    return replace(outcome, peak_memory_kb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
 
 
 def shift_flag(shift: int) -> str:
