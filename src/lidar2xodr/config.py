@@ -249,6 +249,9 @@ class ExportConfig(_Frozen):
     ramp_length_m: float = 150.0  # III-H: ramp's connecting road in the junction, at most
     junction_length_m: float = 20.0  # III-H: length of the junction's connecting roads
     taper_length_m: float = 100.0  # III-H: a lane count change fades in / out over this
+    taper_search_m: float = 300.0  # beyond the paper: III-H a fade's stripes sought this far
+    taper_min_length_m: float = 30.0  # beyond the paper: III-H shortest fade fitted to them
+    taper_min_points: int = 8  # beyond the paper: III-H fewer edge line points: taper_length_m
     fit_residual_window_m: float = 10.0  # III-H: window of the fit residual check
     min_piece_length_m: float = 5.0  # III-H: shortest paramPoly3 piece
     max_piece_length_m: float = 300.0  # III-H: longest paramPoly3 piece (and profile knot spacing)

@@ -14,8 +14,9 @@ from lidar2xodr.errors import ConfigError, SegmentError
 from lidar2xodr.evaluation.checks import check_continuity, check_links
 from lidar2xodr.export import ExportReport, export_map, plan_fit_settings
 from lidar2xodr.export.fit import fit_plan_view
-from lidar2xodr.geometry import eval_cubics, road_xyz, sample_plan_view
+from lidar2xodr.geometry import eval_cubics, lane_section_at, road_xyz, sample_plan_view
 from lidar2xodr.io.opendrive import opendrive_to_bytes, read_opendrive, write_opendrive
+from lidar2xodr.model import FloatArray, Stripe
 from lidar2xodr.model.opendrive import OpenDrive, ParamPoly3, Road
 from tests.qc import qc_issues
 
@@ -161,6 +162,52 @@ def test_lane_drop_fades_out_and_exit_is_a_junction(
     }
     assert ramp_types == {"driving"}
     assert all(r.lane_offset[0].a == pytest.approx(LANE_W / 2, abs=0.01) for r in _main_roads(doc))
+
+
+def _taper_m(s: FloatArray, start_m: float, length_m: float) -> FloatArray:
+    """The simulator's fade of a dropped lane: full width to 0 with zero slope at both ends."""
+    u = np.clip((s - start_m) / length_m, 0.0, 1.0)
+    return LANE_W * (1.0 - 3.0 * u**2 + 2.0 * u**3)
+
+
+def _with_drop_edge_line(sc: Scenario, start_m: float, length_m: float) -> Scenario:
+    """The scenario with the dropped lane's edge line seen after the node at s = 520 m,
+    where OSM already counts two lanes: an unmatched solid stripe right of lane 2."""
+    results = list(sc.results)
+    seg = next(s for s in sc.segments if s.id == sc.results[5].segment_id)
+    result = sc.results[5]
+    s = np.arange(520.2, 639.8, 1.0)
+    width = _taper_m(s, start_m, length_m)
+    s = s[width >= 0.3]
+    edge = truth_xyz(s, LANE_W / 2 - 2 * LANE_W - _taper_m(s, start_m, length_m))
+    line = Stripe(edge - seg.origin.translation_m, tuple(range(len(s))), "solid", None, 0.3)
+    results[5] = replace(result, stripes=(*result.stripes, line))
+    return replace(sc, results=results)
+
+
+def test_a_lane_drop_fades_where_its_edge_line_shows_it(profile: Profile) -> None:
+    """OSM counts the third lane up to the node at s = 520 m, but the lane narrows only
+    after it (its edge line, unmatched right of lane 2, meets the separator 100 m on): the
+    lane fades where the line shows it, not over the profile's 100 m before the node."""
+    start_m, length_m = 520.0, 100.0
+    sc = build()
+    assert sc.results[5].segment_id == "20:2:f"  # the first piece of two lanes
+    doc, _ = _export(_with_drop_edge_line(sc, start_m, length_m), profile)
+    road = _main_roads(doc)[-1]  # way 20, from the exit junction on
+    truth = LineString(truth_xyz(np.arange(0.0, 750.0, 0.5), 0.0)[:, :2])
+    first = road.plan_view[0]
+    offset_m = _s_on_truth(truth, first.x_m, first.y_m)  # road s 0 in truth s
+    s = np.array([470.0, 530.0, 555.0, 580.0, 610.0, 650.0]) - offset_m
+    widths = []
+    for value in s:
+        sec = road.lane_sections[int(lane_section_at(road, np.array([value]))[0])]
+        lane = next((ln for ln in sec.right if ln.id == -3 and ln.type == "driving"), None)
+        local = np.array([value - sec.s_m])
+        widths.append(0.0 if lane is None else float(eval_cubics(lane.widths, local)[0]))
+    expected = _taper_m(s + offset_m, start_m, length_m)
+    assert np.abs(np.array(widths) - expected).max() < 0.25, (widths, expected.tolist())
+    assert widths[0] == pytest.approx(LANE_W, abs=0.05)  # full width before the node
+    assert check_links(doc) == [] and check_continuity(doc) == []
 
 
 def test_header_georeference_bounds_date_and_accuracy(

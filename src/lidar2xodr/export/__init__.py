@@ -59,6 +59,7 @@ from lidar2xodr.export.profile import clip_cubics, compact_cubics, fit_profile, 
 from lidar2xodr.export.ramps import RampFitSettings
 from lidar2xodr.export.roads import (
     ChainLayout,
+    TaperSettings,
     chain_layout,
     lane_count,
     lane_sections_for,
@@ -321,7 +322,13 @@ def _export_chain(
         plan,
         piece_s,
         profile=profile,
-        taper_length_m=params.taper_length_m,
+        taper=TaperSettings(
+            length_m=params.taper_length_m,
+            search_m=params.taper_search_m,
+            min_length_m=params.taper_min_length_m,
+            min_points=params.taper_min_points,
+            max_width_m=params.aux_lane_max_width_m,
+        ),
         projection_step_m=params.projection_step_m,
         width_step_m=params.width_sample_step_m,
         pull_scale=pull,

@@ -29,8 +29,14 @@ from typing import Literal
 import numpy as np
 
 from lidar2xodr.export.fit import PlanFit
-from lidar2xodr.export.profile import project_to_plan, shift_cubic
-from lidar2xodr.export.roads import ChainLayout, ChainSection, LaneSpec, border_offsets
+from lidar2xodr.export.profile import shift_cubic
+from lidar2xodr.export.roads import (
+    ChainLayout,
+    ChainSection,
+    LaneSpec,
+    border_offsets,
+    outside_offsets,
+)
 from lidar2xodr.export.stitch import Chain
 from lidar2xodr.model import FloatArray
 from lidar2xodr.model.opendrive import Cubic, RoadMark
@@ -82,7 +88,10 @@ def find_aux_lane(
         if kind == "exit"
         else (junction_s_m, junction_s_m + settings.search_m)
     )
-    s, d = _outside_offsets(chain, plan, piece_s_m, lanes=lanes, window=(lo, hi), step_m=step_m)
+    borders = border_offsets(chain, plan, piece_s_m, step_m=step_m)
+    s, d = outside_offsets(
+        chain, plan, piece_s_m, borders, lanes=lanes, window=(lo, hi), step_m=step_m
+    )
     full = (d >= settings.min_width_m) & (d <= settings.max_width_m)
     s, d = s[full], d[full]
     order = np.argsort(s)
@@ -120,41 +129,6 @@ def guessed_aux_lane(
         return AuxLane(kind, start, junction_s_m, width_m, min(taper_m, junction_s_m - start), True)
     end = min(junction_s_m + length_m + taper_m, chain_length_m)
     return AuxLane(kind, junction_s_m, end, width_m, min(taper_m, end - junction_s_m), True)
-
-
-def _outside_offsets(
-    chain: Chain,
-    plan: PlanFit,
-    piece_s_m: FloatArray,
-    *,
-    lanes: int,
-    window: tuple[float, float],
-    step_m: float,
-) -> tuple[FloatArray, FloatArray]:
-    """(s, d) of the unmatched stripe points of pieces overlapping ``window``: d the distance
-    right of border ``lanes`` (the last lane's right border) at the same s."""
-    borders = border_offsets(chain, plan, piece_s_m, step_m=step_m).get(lanes, [])
-    if not borders:
-        return np.zeros(0), np.zeros(0)
-    s_b = np.concatenate([s for s, _ in borders])
-    t_b = np.concatenate([t for _, t in borders])
-    order = np.argsort(s_b)
-    s_b, t_b = s_b[order], t_b[order]
-    parts: list[FloatArray] = []
-    for k, piece in enumerate(chain.pieces):
-        if piece.result is None or piece_s_m[k + 1] < window[0] or piece_s_m[k] > window[1]:
-            continue
-        parts.extend(
-            piece.segment.origin.apply(np.asarray(stripe.centres_m))
-            for stripe in piece.result.stripes
-            if stripe.border_index is None and len(stripe.centres_m)
-        )
-    if not parts or len(s_b) < 2:
-        return np.zeros(0), np.zeros(0)
-    s, t = project_to_plan(plan.geometries, plan.length_m, np.vstack(parts), step_m=step_m)
-    inside = (s >= max(window[0], s_b[0])) & (s <= min(window[1], s_b[-1]))
-    s, t = s[inside], t[inside]
-    return s, np.interp(s, s_b, t_b) - t
 
 
 def _run_from(start_m: float, s: FloatArray, max_gap_m: float) -> int:

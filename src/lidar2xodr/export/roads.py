@@ -11,9 +11,12 @@ right, ids -1..-n from the left, then the shoulder (type "shoulder") where OSM t
 - road marks: the classified stripes (solid / broken, measured width), else the rules
   (edges solid ``edge_width_m``, separators broken ``separator_width_m``). Lane -k carries
   the mark of its outer (right) border k; the centre lane carries border 0, the left edge;
-- lane count change: the rightmost lane fades out over ``taper_length_m`` before the
-  segment where the count drops, or fades in after the one where it grows (cubic width
-  0 <-> w with zero slope at both ends); the fading lane has no link on its zero-width side.
+- lane count change: the rightmost lane fades out where the count drops, or fades in where
+  it grows (cubic width 0 <-> w with zero slope at both ends); the fading lane has no link on
+  its zero-width side. Where the stripes show the taper (:func:`measured_taper`: the lane's
+  measured width on the side OSM counts it, the unmatched edge line right of the last lane
+  on the other side), it fades where they show it, over the OSM node of the change; else
+  over ``TaperSettings.length_m`` before the drop (after the add), as the profile expects.
 """
 
 from __future__ import annotations
@@ -65,13 +68,14 @@ def chain_layout(
     piece_s_m: FloatArray,
     *,
     profile: Profile,
-    taper_length_m: float,
+    taper: TaperSettings,
     projection_step_m: float,
     width_step_m: float,
     pull_scale: float,
 ) -> ChainLayout:
     """Lane sections of a chain over chain s (paper III-H). ``piece_s_m``: (P+1,) piece
-    boundaries. ``projection_step_m``: of :func:`.profile.project_to_plan` (border points);
+    boundaries. ``taper``: where a lane count change fades (module docstring);
+    ``projection_step_m``: of :func:`.profile.project_to_plan` (border points);
     ``width_step_m``: sample step of widths without measured borders; ``pull_scale``: of
     :func:`.profile.fit_profile`."""
     borders = border_offsets(chain, plan, piece_s_m, step_m=projection_step_m)
@@ -91,26 +95,134 @@ def chain_layout(
         for i in range(1, max(counts) + 1)
     }
     groups = _groups(chain, counts)
+    spans = [(float(piece_s_m[f]), float(piece_s_m[k + 1])) for f, k in groups]
+    fades: list[_Fade | None] = []
+    for g in range(len(groups) - 1):
+        before, after = counts[groups[g][0]], counts[groups[g + 1][0]]
+        if before == after:
+            fades.append(None)
+            continue
+        default = _default_fade(spans[g], spans[g + 1], dropped=after < before, taper=taper)
+        seen = measured_taper(
+            chain, plan, piece_s_m, borders,
+            boundary_m=spans[g][1], lanes=max(before, after), dropped=after < before,
+            offset_m=offset, taper=taper, step_m=projection_step_m,
+        )  # fmt: skip
+        previous = next((f for f in reversed(fades) if f is not None), None)
+        lo = (previous.end_m if previous is not None else spans[g][0]) + 1.0
+        # room for the next change's fade, at most a third of the group after
+        hi = spans[g + 1][1] - (
+            1.0 if g + 2 == len(groups) else (spans[g + 1][1] - spans[g + 1][0]) / 3
+        )
+        fits = seen is not None and lo <= seen.start_m and seen.end_m <= hi
+        fades.append(seen if fits else default)
     sections: list[ChainSection] = []
     for g, (first, last) in enumerate(groups):
-        start, end = float(piece_s_m[first]), float(piece_s_m[last + 1])
         n = counts[first]
-        prev_n = counts[groups[g - 1][0]] if g > 0 else n
-        next_n = counts[groups[g + 1][0]] if g + 1 < len(groups) else n
-        taper = min(taper_length_m, (end - start) / 3)
-        body_start = start + taper if prev_n < n else start
-        body_end = end - taper if next_n < n else end
+        fade_before = fades[g - 1] if g > 0 else None
+        fade_after = fades[g] if g < len(fades) else None
+        body_start = fade_before.end_m if fade_before is not None else spans[g][0]
+        body_end = fade_after.start_m if fade_after is not None else spans[g][1]
         piece = chain.pieces[first]
-        if prev_n < n:
-            sections.append(
-                _fading(piece, start, body_start, n, widths=widths, profile=profile, fade="in")
-            )
         sections.append(_section(piece, body_start, body_end, n, widths=widths, profile=profile))
-        if next_n < n:
-            sections.append(
-                _fading(piece, body_end, end, n, widths=widths, profile=profile, fade="out")
-            )
+        if fade_after is not None:
+            lanes = max(n, counts[groups[g + 1][0]])
+            owner = chain.pieces[last] if fade_after.dropped else chain.pieces[groups[g + 1][0]]
+            sections.append(_fading(owner, fade_after, lanes, widths=widths, profile=profile))
     return ChainLayout(offset, tuple(sections))
+
+
+@dataclass(frozen=True, slots=True)
+class TaperSettings:
+    """``ExportConfig`` taper_*: the fade's length where the stripes do not show it, how
+    far around the change they are searched, its least length, the least stripe points
+    that show it, and how far right of the last lane an edge line may be (m)."""
+
+    length_m: float
+    search_m: float
+    min_length_m: float
+    min_points: int
+    max_width_m: float
+
+
+@dataclass(frozen=True, slots=True)
+class _Fade:
+    """A lane count change: the last lane fades over chain s [start_m, end_m] (out where
+    ``dropped``, else in), from or to its fitted width where the fade meets its body."""
+
+    start_m: float
+    end_m: float
+    dropped: bool
+
+
+def _default_fade(
+    before: tuple[float, float], after: tuple[float, float], *, dropped: bool, taper: TaperSettings
+) -> _Fade:
+    """The profile's fade: ``taper.length_m`` (at most a third of the group) inside the
+    group that counts the lane, ending (drop) or starting (add) at the change."""
+    if dropped:
+        length = min(taper.length_m, (before[1] - before[0]) / 3)
+        return _Fade(before[1] - length, before[1], True)
+    length = min(taper.length_m, (after[1] - after[0]) / 3)
+    return _Fade(after[0], after[0] + length, False)
+
+
+def measured_taper(
+    chain: Chain,
+    plan: PlanFit,
+    piece_s_m: FloatArray,
+    borders: Mapping[int, list[tuple[FloatArray, FloatArray]]],
+    *,
+    boundary_m: float,
+    lanes: int,
+    dropped: bool,
+    offset_m: float,
+    taper: TaperSettings,
+    step_m: float,
+) -> _Fade | None:
+    """Where lane ``lanes`` (the last of the group that counts it) fades at a count change at
+    chain s ``boundary_m``, from the stripes (paper III-H; beyond the paper: OSM puts the
+    change at one node, anywhere along the taper). Width samples within ``taper.search_m``:
+    on the side that counts the lane its measured width, on the other side the unmatched
+    stripe points right of the last lane's right border (the fading lane's edge line,
+    0.2..``max_width_m`` right of it). The fade is the cubic w (1 - 3u^2 + 2u^3) from full
+    width w (here the 90th percentile of the widths on the counting side; in the map the
+    fitted width where the fade meets the lane's body) over a length of
+    ``taper.min_length_m``..``search_m`` that contains the OSM node, fitted to the samples
+    (least squares, each residual at most 1 m); None with fewer than ``taper.min_points``
+    edge line points on the other side."""
+    near = taper.search_m
+    measured = _measured_width(borders, lanes, offset_m)
+    if measured is None:
+        return None
+    own_lo, own_hi = (boundary_m - near, boundary_m) if dropped else (boundary_m, boundary_m + near)
+    inside = (measured[0] >= own_lo) & (measured[0] <= own_hi)
+    s_own, w_own = measured[0][inside], measured[1][inside]
+    far = (boundary_m, boundary_m + near) if dropped else (boundary_m - near, boundary_m)
+    s_far, d_far = outside_offsets(
+        chain, plan, piece_s_m, borders, lanes=lanes - 1, window=far, step_m=step_m
+    )
+    keep = (d_far >= 0.2) & (d_far <= taper.max_width_m)
+    s_far, d_far = s_far[keep], d_far[keep]
+    if len(s_far) < taper.min_points or len(s_own) < taper.min_points:
+        return None
+    full = float(np.percentile(w_own, 90))
+    sign = 1.0 if dropped else -1.0  # mirrored: an add is a drop read against the driving
+    x = sign * (np.concatenate([s_own, s_far]) - boundary_m)
+    w = np.concatenate([w_own, d_far])
+    best: tuple[float, float, float] | None = None
+    for length in np.arange(taper.min_length_m, near + 1e-9, 5.0):
+        for start in np.arange(-length, 1e-9, 2.0):  # the node lies inside the fade
+            u = np.clip((x - start) / length, 0.0, 1.0)
+            model = full * (1.0 - 3.0 * u**2 + 2.0 * u**3)
+            cost = float(np.minimum((w - model) ** 2, 1.0).sum())
+            if best is None or cost < best[0]:
+                best = (cost, float(start), float(length))
+    assert best is not None
+    _, start, length = best
+    if dropped:
+        return _Fade(boundary_m + start, boundary_m + start + length, True)
+    return _Fade(boundary_m - start - length, boundary_m - start, False)
 
 
 def lane_count(piece: Piece) -> int:
@@ -162,6 +274,43 @@ def border_offsets(
         inside = (s > piece_s_m[k] - 1.0) & (s < piece_s_m[k + 1] + 1.0)
         out.setdefault(index, []).append((s[inside], t[inside]))
     return out
+
+
+def outside_offsets(
+    chain: Chain,
+    plan: PlanFit,
+    piece_s_m: FloatArray,
+    borders: Mapping[int, list[tuple[FloatArray, FloatArray]]],
+    *,
+    lanes: int,
+    window: tuple[float, float],
+    step_m: float,
+) -> tuple[FloatArray, FloatArray]:
+    """(s, d) of the unmatched stripe points of pieces overlapping ``window``: d the distance
+    right of border ``lanes`` (the last lane's right border, of :func:`border_offsets`) at
+    the same s: the edge line of a lane OSM does not count there."""
+    right = borders.get(lanes, [])
+    if not right:
+        return np.zeros(0), np.zeros(0)
+    s_b = np.concatenate([s for s, _ in right])
+    t_b = np.concatenate([t for _, t in right])
+    order = np.argsort(s_b)
+    s_b, t_b = s_b[order], t_b[order]
+    parts: list[FloatArray] = []
+    for k, piece in enumerate(chain.pieces):
+        if piece.result is None or piece_s_m[k + 1] < window[0] or piece_s_m[k] > window[1]:
+            continue
+        parts.extend(
+            piece.segment.origin.apply(np.asarray(stripe.centres_m))
+            for stripe in piece.result.stripes
+            if stripe.border_index is None and len(stripe.centres_m)
+        )
+    if not parts or len(s_b) < 2:
+        return np.zeros(0), np.zeros(0)
+    s, t = project_to_plan(plan.geometries, plan.length_m, np.vstack(parts), step_m=step_m)
+    inside = (s >= max(window[0], s_b[0])) & (s <= min(window[1], s_b[-1]))
+    s, t = s[inside], t[inside]
+    return s, np.interp(s, s_b, t_b) - t
 
 
 def _lane_offset(
@@ -276,19 +425,20 @@ def _section(
 
 def _fading(
     piece: Piece,
-    start: float,
-    end: float,
+    found: _Fade,
     n: int,
     *,
     widths: Mapping[int, tuple[Cubic, ...]],
     profile: Profile,
-    fade: str,
 ) -> ChainSection:
     """Section where lane -n fades in (0 -> w) or out (w -> 0) with a smooth cubic."""
+    start, end = found.start_m, found.end_m
+    fade = "out" if found.dropped else "in"
     base = _section(piece, start, end, n, widths=widths, profile=profile)
     length = end - start
     from lidar2xodr.geometry import eval_cubics
 
+    # from (to) the width where the body meets the fade: no step in the lane's border
     w = float(eval_cubics(widths[n], np.array([end if fade == "in" else start]))[0])
     if fade == "in":
         cubic = Cubic(0.0, 0.0, 0.0, 3 * w / length**2, -2 * w / length**3)
