@@ -119,15 +119,17 @@ def build(
     seed: int = 7,
     ramp: str = "exit",
     link_driven: bool = False,
+    edges: tuple[tuple[int, int, float, float, int], ...] = EDGES,
 ) -> Scenario:
     """Segments and results of the known road; ``drop``: segment ids without result;
     ``shift_m``: segment id -> lateral shift of its reference line (m, left positive).
 
     ``ramp``: link way 30 leaves ("exit") or joins ("entry") at node 103 (the edges carry the
     matching ``connects_exit`` / ``connects_entry`` flag). ``link_driven``: way 30 was driven
-    too (one segment with a straight measured reference line of one lane)."""
+    too (one segment with a straight measured reference line of one lane). ``edges``: way,
+    index, s range and lanes of each OSM edge (default :data:`EDGES`, a lane drop at 520 m)."""
     road = KnownRoad(truth_plan_view(), truth_z)
-    nodes = _nodes(road, EDGES)
+    nodes = _nodes(road, edges)
     exit_far = truth_xyz(np.array([300.0]), -40.0)[0]
     lat, lon = FRAME.to_latlon(exit_far[0] + 50, exit_far[1] - 80)
     nodes[999] = (float(lat), float(lon))
@@ -139,7 +141,7 @@ def build(
     }
     sc = _assemble(
         road,
-        EDGES,
+        edges,
         nodes,
         ways,
         rng=np.random.default_rng(seed),

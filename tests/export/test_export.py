@@ -164,49 +164,85 @@ def test_lane_drop_fades_out_and_exit_is_a_junction(
     assert all(r.lane_offset[0].a == pytest.approx(LANE_W / 2, abs=0.01) for r in _main_roads(doc))
 
 
-def _taper_m(s: FloatArray, start_m: float, length_m: float) -> FloatArray:
-    """The simulator's fade of a dropped lane: full width to 0 with zero slope at both ends."""
+def _taper_m(s: FloatArray, start_m: float, length_m: float, *, drop: bool) -> FloatArray:
+    """The simulator's fade of a lane: full width to 0 (``drop``; else 0 to full width) over
+    [start_m, start_m + length_m], with zero slope at both ends."""
     u = np.clip((s - start_m) / length_m, 0.0, 1.0)
-    return LANE_W * (1.0 - 3.0 * u**2 + 2.0 * u**3)
+    fade = 1.0 - 3.0 * u**2 + 2.0 * u**3
+    return LANE_W * (fade if drop else 1.0 - fade)
 
 
-def _with_drop_edge_line(sc: Scenario, start_m: float, length_m: float) -> Scenario:
-    """The scenario with the dropped lane's edge line seen after the node at s = 520 m,
-    where OSM already counts two lanes: an unmatched solid stripe right of lane 2."""
+def _with_edge_line(
+    sc: Scenario, segment_id: str, s_m: FloatArray, width_m: FloatArray
+) -> Scenario:
+    """The scenario with the third lane's edge line seen where OSM counts two lanes: an
+    unmatched solid stripe ``width_m`` right of lane 2 in that segment's result."""
+    k = next(i for i, r in enumerate(sc.results) if r.segment_id == segment_id)
+    seg = next(s for s in sc.segments if s.id == segment_id)
+    seen = width_m >= 0.3
+    edge = truth_xyz(s_m[seen], LANE_W / 2 - 2 * LANE_W - width_m[seen])
+    line = Stripe(
+        edge - seg.origin.translation_m, tuple(range(int(seen.sum()))), "solid", None, 0.3
+    )
     results = list(sc.results)
-    seg = next(s for s in sc.segments if s.id == sc.results[5].segment_id)
-    result = sc.results[5]
-    s = np.arange(520.2, 639.8, 1.0)
-    width = _taper_m(s, start_m, length_m)
-    s = s[width >= 0.3]
-    edge = truth_xyz(s, LANE_W / 2 - 2 * LANE_W - _taper_m(s, start_m, length_m))
-    line = Stripe(edge - seg.origin.translation_m, tuple(range(len(s))), "solid", None, 0.3)
-    results[5] = replace(result, stripes=(*result.stripes, line))
+    results[k] = replace(results[k], stripes=(*results[k].stripes, line))
     return replace(sc, results=results)
 
 
-def test_a_lane_drop_fades_where_its_edge_line_shows_it(profile: Profile) -> None:
-    """OSM counts the third lane up to the node at s = 520 m, but the lane narrows only
-    after it (its edge line, unmatched right of lane 2, meets the separator 100 m on): the
-    lane fades where the line shows it, not over the profile's 100 m before the node."""
-    start_m, length_m = 520.0, 100.0
-    sc = build()
-    assert sc.results[5].segment_id == "20:2:f"  # the first piece of two lanes
-    doc, _ = _export(_with_drop_edge_line(sc, start_m, length_m), profile)
+def _third_lane_widths(doc: OpenDrive, truth_s_m: FloatArray) -> FloatArray:
+    """Width of lane -3 (0 where there is none) of way 20's road at the truth's s."""
     road = _main_roads(doc)[-1]  # way 20, from the exit junction on
     truth = LineString(truth_xyz(np.arange(0.0, 750.0, 0.5), 0.0)[:, :2])
     first = road.plan_view[0]
-    offset_m = _s_on_truth(truth, first.x_m, first.y_m)  # road s 0 in truth s
-    s = np.array([470.0, 530.0, 555.0, 580.0, 610.0, 650.0]) - offset_m
+    s = truth_s_m - _s_on_truth(truth, first.x_m, first.y_m)  # road s
     widths = []
     for value in s:
         sec = road.lane_sections[int(lane_section_at(road, np.array([value]))[0])]
         lane = next((ln for ln in sec.right if ln.id == -3 and ln.type == "driving"), None)
         local = np.array([value - sec.s_m])
         widths.append(0.0 if lane is None else float(eval_cubics(lane.widths, local)[0]))
-    expected = _taper_m(s + offset_m, start_m, length_m)
-    assert np.abs(np.array(widths) - expected).max() < 0.25, (widths, expected.tolist())
+    return np.array(widths)
+
+
+def test_a_lane_drop_fades_where_its_edge_line_shows_it(profile: Profile) -> None:
+    """OSM counts the third lane up to the node at s = 520 m, but the lane narrows only
+    after it (its edge line, unmatched right of lane 2, meets the separator 100 m on): the
+    lane fades where the line shows it, not over the profile's 100 m before the node."""
+    s = np.arange(520.2, 639.8, 1.0)
+    sc = _with_edge_line(build(), "20:2:f", s, _taper_m(s, 520.0, 100.0, drop=True))
+    doc, _ = _export(sc, profile)
+    at = np.array([470.0, 530.0, 555.0, 580.0, 610.0, 650.0])
+    widths = _third_lane_widths(doc, at)
+    expected = _taper_m(at, 520.0, 100.0, drop=True)
+    assert np.abs(widths - expected).max() < 0.25, (widths.tolist(), expected.tolist())
     assert widths[0] == pytest.approx(LANE_W, abs=0.05)  # full width before the node
+    assert check_links(doc) == [] and check_continuity(doc) == []
+
+
+ADD_EDGES = (
+    (10, 0, 0.0, 100.0, 2),
+    (10, 1, 100.0, 200.0, 2),
+    (10, 2, 200.0, 300.0, 2),
+    (20, 0, 300.0, 400.0, 2),
+    (20, 1, 400.0, 520.0, 2),
+    (20, 2, 520.0, 640.0, 3),
+    (20, 3, 640.0, 750.0, 3),
+)
+
+
+def test_a_lane_add_fades_in_where_its_edge_line_shows_it(profile: Profile) -> None:
+    """The mirror image: OSM counts the third lane from the node at s = 520 m on, but it
+    widens over the 100 m before the node (its edge line unmatched right of lane 2 there):
+    it fades in there, not over the profile's 100 m after the node."""
+    s = np.arange(400.2, 519.8, 1.0)
+    sc = build(edges=ADD_EDGES)
+    sc = _with_edge_line(sc, "20:1:f", s, _taper_m(s, 420.0, 100.0, drop=False))
+    doc, _ = _export(sc, profile)
+    at = np.array([410.0, 440.0, 470.0, 500.0, 530.0, 600.0])
+    widths = _third_lane_widths(doc, at)
+    expected = _taper_m(at, 420.0, 100.0, drop=False)
+    assert np.abs(widths - expected).max() < 0.25, (widths.tolist(), expected.tolist())
+    assert widths[-1] == pytest.approx(LANE_W, abs=0.05)  # full width after the node
     assert check_links(doc) == [] and check_continuity(doc) == []
 
 

@@ -327,6 +327,7 @@ def _export_chain(
             search_m=params.taper_search_m,
             min_length_m=params.taper_min_length_m,
             min_points=params.taper_min_points,
+            min_width_m=params.taper_min_width_m,
             max_width_m=params.aux_lane_max_width_m,
         ),
         projection_step_m=params.projection_step_m,

@@ -96,7 +96,7 @@ def chain_layout(
     }
     groups = _groups(chain, counts)
     spans = [(float(piece_s_m[f]), float(piece_s_m[k + 1])) for f, k in groups]
-    fades: list[_Fade | None] = []
+    fades: list[LaneFade | None] = []
     for g in range(len(groups) - 1):
         before, after = counts[groups[g][0]], counts[groups[g + 1][0]]
         if before == after:
@@ -132,21 +132,33 @@ def chain_layout(
     return ChainLayout(offset, tuple(sections))
 
 
+#: the fitted fade's grid (m): lengths, and starts around the OSM node
+_FADE_LENGTH_STEP_M = 5.0
+_FADE_START_STEP_M = 2.0
+#: a width sample at most this far off the fade counts (m): a stray stripe does not decide
+_FADE_RESIDUAL_CAP_M = 1.0
+#: the lane's full width: this percentile of its widths on the side that counts it (a few
+#: samples inside its own taper pull it down less than the median would)
+_FULL_WIDTH_PERCENTILE = 90.0
+
+
 @dataclass(frozen=True, slots=True)
 class TaperSettings:
     """``ExportConfig`` taper_*: the fade's length where the stripes do not show it, how
     far around the change they are searched, its least length, the least stripe points
-    that show it, and how far right of the last lane an edge line may be (m)."""
+    that show it, and how far right of the last lane its edge line may be (m, from
+    ``min_width_m``: nearer, it is the last lane's own border)."""
 
     length_m: float
     search_m: float
     min_length_m: float
     min_points: int
+    min_width_m: float
     max_width_m: float
 
 
 @dataclass(frozen=True, slots=True)
-class _Fade:
+class LaneFade:
     """A lane count change: the last lane fades over chain s [start_m, end_m] (out where
     ``dropped``, else in), from or to its fitted width where the fade meets its body."""
 
@@ -157,14 +169,14 @@ class _Fade:
 
 def _default_fade(
     before: tuple[float, float], after: tuple[float, float], *, dropped: bool, taper: TaperSettings
-) -> _Fade:
+) -> LaneFade:
     """The profile's fade: ``taper.length_m`` (at most a third of the group) inside the
     group that counts the lane, ending (drop) or starting (add) at the change."""
     if dropped:
         length = min(taper.length_m, (before[1] - before[0]) / 3)
-        return _Fade(before[1] - length, before[1], True)
+        return LaneFade(before[1] - length, before[1], True)
     length = min(taper.length_m, (after[1] - after[0]) / 3)
-    return _Fade(after[0], after[0] + length, False)
+    return LaneFade(after[0], after[0] + length, False)
 
 
 def measured_taper(
@@ -179,18 +191,18 @@ def measured_taper(
     offset_m: float,
     taper: TaperSettings,
     step_m: float,
-) -> _Fade | None:
+) -> LaneFade | None:
     """Where lane ``lanes`` (the last of the group that counts it) fades at a count change at
     chain s ``boundary_m``, from the stripes (paper III-H; beyond the paper: OSM puts the
     change at one node, anywhere along the taper). Width samples within ``taper.search_m``:
     on the side that counts the lane its measured width, on the other side the unmatched
     stripe points right of the last lane's right border (the fading lane's edge line,
-    0.2..``max_width_m`` right of it). The fade is the cubic w (1 - 3u^2 + 2u^3) from full
-    width w (here the 90th percentile of the widths on the counting side; in the map the
-    fitted width where the fade meets the lane's body) over a length of
-    ``taper.min_length_m``..``search_m`` that contains the OSM node, fitted to the samples
-    (least squares, each residual at most 1 m); None with fewer than ``taper.min_points``
-    edge line points on the other side."""
+    ``min_width_m``..``max_width_m`` right of it). The fade is the cubic
+    w (1 - 3u^2 + 2u^3) from full width w (here a high percentile of the widths on the
+    counting side; in the map the fitted width where the fade meets the lane's body) over a
+    length of ``taper.min_length_m``..``search_m`` that contains the OSM node, fitted to the
+    samples (least squares, each residual capped); None with fewer than
+    ``taper.min_points`` width samples on either side."""
     near = taper.search_m
     measured = _measured_width(borders, lanes, offset_m)
     if measured is None:
@@ -202,27 +214,29 @@ def measured_taper(
     s_far, d_far = outside_offsets(
         chain, plan, piece_s_m, borders, lanes=lanes - 1, window=far, step_m=step_m
     )
-    keep = (d_far >= 0.2) & (d_far <= taper.max_width_m)
+    keep = (d_far >= taper.min_width_m) & (d_far <= taper.max_width_m)
     s_far, d_far = s_far[keep], d_far[keep]
     if len(s_far) < taper.min_points or len(s_own) < taper.min_points:
         return None
-    full = float(np.percentile(w_own, 90))
+    full = float(np.percentile(w_own, _FULL_WIDTH_PERCENTILE))
     sign = 1.0 if dropped else -1.0  # mirrored: an add is a drop read against the driving
     x = sign * (np.concatenate([s_own, s_far]) - boundary_m)
     w = np.concatenate([w_own, d_far])
     best: tuple[float, float, float] | None = None
-    for length in np.arange(taper.min_length_m, near + 1e-9, 5.0):
-        for start in np.arange(-length, 1e-9, 2.0):  # the node lies inside the fade
+    cap = _FADE_RESIDUAL_CAP_M**2
+    for length in np.arange(taper.min_length_m, near + 1e-9, _FADE_LENGTH_STEP_M):
+        # the node lies inside the fade
+        for start in np.arange(-length, 1e-9, _FADE_START_STEP_M):
             u = np.clip((x - start) / length, 0.0, 1.0)
             model = full * (1.0 - 3.0 * u**2 + 2.0 * u**3)
-            cost = float(np.minimum((w - model) ** 2, 1.0).sum())
+            cost = float(np.minimum((w - model) ** 2, cap).sum())
             if best is None or cost < best[0]:
                 best = (cost, float(start), float(length))
     assert best is not None
     _, start, length = best
     if dropped:
-        return _Fade(boundary_m + start, boundary_m + start + length, True)
-    return _Fade(boundary_m - start - length, boundary_m - start, False)
+        return LaneFade(boundary_m + start, boundary_m + start + length, True)
+    return LaneFade(boundary_m - start - length, boundary_m - start, False)
 
 
 def lane_count(piece: Piece) -> int:
@@ -425,7 +439,7 @@ def _section(
 
 def _fading(
     piece: Piece,
-    found: _Fade,
+    found: LaneFade,
     n: int,
     *,
     widths: Mapping[int, tuple[Cubic, ...]],
