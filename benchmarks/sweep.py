@@ -13,8 +13,13 @@ the distribution goes to ``--results`` (markdown, with the commit it ran on).
 ``--reexport`` judges the drives of an earlier sweep in ``--out`` again after exporting each
 workspace anew with the current code (no simulation, no extraction): for changes of the
 reconcile and export steps alone. The rows go to ``OUT/drives-reexport.jsonl``.
+``--rejudge`` judges the maps of an earlier sweep in ``--out`` again as they are (new
+figures, no build); the rows go to ``OUT/drives-rejudge.jsonl``.
 ``--drop-workspaces`` deletes each drive's workspace once it is judged (about 65 MB per km
 of drive; the workspaces of a few sweeps filled this machine's disk).
+The ``main_*`` figures are those of the carriageway alone: our map without its ramp roads
+(named "... ramp ..."), the road the drive measured; on 1-3 m OSM a ramp the drive did not
+take is OSM's error, which the all-points figures include.
 ``--scenarios`` restricts the drives to some scenarios (in turn); ``--osm-noise-m LO HI``
 draws the OSM nodes' error from that range instead of 1-3 m (``0 0.5``: OSM within 0.5 m of
 the truth, where the ramp floor of issue 14 applies). ``--gnss-bias-sigma-m S`` gives the
@@ -42,6 +47,7 @@ from lidar2xodr.config import load_config
 from lidar2xodr.evaluation.metrics import evaluate_maps
 from lidar2xodr.io.opendrive import read_opendrive
 from lidar2xodr.io.osm import read_osm
+from lidar2xodr.model.opendrive import OpenDrive
 from lidar2xodr.pipeline import build, export_workspace
 from lidar2xodr.segmentation.workspace import Workspace
 from lidar2xodr.simulation.scenarios import Scenario, get_scenario
@@ -92,14 +98,24 @@ def drive_plan(
     return replace(base, road=road, drive=drive, gnss=gnss)
 
 
+def main_roads(doc: OpenDrive) -> OpenDrive:
+    """The map without its ramp roads (ours are named "... ramp ..."): the carriageway."""
+    return replace(doc, roads=tuple(r for r in doc.roads if "ramp" not in r.name), junctions=())
+
+
 def judge(xodr: Path, truth: Path, osm: Path) -> dict[str, Any]:
     """Figures over all points (every road of ours, junction roads and ramps included, as
-    ``lidar2xodr evaluate`` gives them), the paper's 1 m protocol, and the ramps where the
-    OSM link ways are within 0.5 m of the truth (``ramp_osm_good_*``)."""
-    ev = evaluate_maps(
-        read_opendrive(xodr), read_opendrive(truth), step_m=STEP_M, osm=read_osm(osm)
-    )
+    ``lidar2xodr evaluate`` gives them), the paper's 1 m protocol, the ramps where the
+    OSM link ways are within 0.5 m of the truth (``ramp_osm_good_*``), and the carriageway
+    alone (``main_*``, :func:`main_roads`)."""
+    ours, reference = read_opendrive(xodr), read_opendrive(truth)
+    ev = evaluate_maps(ours, reference, step_m=STEP_M, osm=read_osm(osm))
+    main = evaluate_maps(main_roads(ours), reference, step_m=STEP_M)
     return {
+        "main_rmse_all_m": main.rmse_all_m,
+        "main_lane_border_rmse_m": main.lane_border_rmse_all_m,
+        "main_max_m": main.max_m,
+        "main_over_0_5_m": main.length_over_0_5_m,
         "paper_rmse_m": ev.rmse_m,
         "coverage": ev.coverage,
         "lane_border_rmse_m": ev.lane_border_rmse_all_m,
@@ -239,6 +255,13 @@ def reexport_drive(row: dict[str, Any], out: Path) -> dict[str, Any]:
     }
 
 
+def rejudge_drive(row: dict[str, Any], out: Path) -> dict[str, Any]:
+    """An earlier sweep's drive, its map judged again as it is."""
+    folder = out / f"drive{row['index']:03d}-{row['scenario']}"
+    sim = folder / "sim"
+    return {**row, **judge(folder / "map.xodr", sim / "ground_truth.xodr", sim / "map.osm")}
+
+
 def summary(rows: list[dict[str, Any]], commit: str, options: str = "") -> str:
     """The distribution as markdown: per drive, then quantiles, then the floors
     (``options``: the sweep's command-line options, said in the header)."""
@@ -254,6 +277,10 @@ def summary(rows: list[dict[str, Any]], commit: str, options: str = "") -> str:
         "carla_jumps",
         "ramp_osm_good_max_m",
         "ramp_osm_good_over_0_5_m",
+        "main_rmse_all_m",
+        "main_lane_border_rmse_m",
+        "main_max_m",
+        "main_over_0_5_m",
     )
     lines = [
         "# Seed sweep (issue 14 item 6)",
@@ -299,6 +326,18 @@ def summary(rows: list[dict[str, Any]], commit: str, options: str = "") -> str:
         f"{sum(r.get('gnss_lateral_m', 0.0) > 0.06 for r in wide)} whose GNSS is more than "
         "0.06 m off.",
     ]
+    mains = [r for r in good if "main_rmse_all_m" in r]
+    if mains:
+        lines += [
+            "",
+            f"The carriageways alone (`main_*`, {len(mains)} drives): metres more than 0.5 m "
+            f"off {sum(r['main_over_0_5_m'] for r in mains):.1f}; RMSE over all points above "
+            f"0.05 m on {sum(r['main_rmse_all_m'] > 0.05 for r in mains)}, lane borders "
+            f"above 0.06 m on {sum(r['main_lane_border_rmse_m'] > 0.06 for r in mains)}; "
+            f"worst {max(r['main_rmse_all_m'] for r in mains):.3f} / "
+            f"{max(r['main_lane_border_rmse_m'] for r in mains):.3f} m, max "
+            f"{max(r['main_max_m'] for r in mains):.3f} m.",
+        ]
     return "\n".join(lines) + "\n"
 
 
@@ -311,6 +350,9 @@ def main() -> None:
     parser.add_argument("--results", type=Path, help="Markdown summary to write.")
     parser.add_argument(
         "--reexport", action="store_true", help="Export the drives in --out again and judge them."
+    )
+    parser.add_argument(
+        "--rejudge", action="store_true", help="Judge the maps in --out again as they are."
     )
     parser.add_argument(
         "--scenarios", nargs="+", default=list(SCENARIOS), choices=SCENARIOS,
@@ -338,15 +380,16 @@ def main() -> None:
     if log_path.exists():
         done = {r["index"]: r for r in map(json.loads, log_path.read_text().splitlines())}
     rows, km, index = [], 0.0, 0
-    if args.reexport:
-        (args.out / "drives-reexport.jsonl").unlink(missing_ok=True)
+    again = "reexport" if args.reexport else "rejudge" if args.rejudge else ""
+    if again:
+        (args.out / f"drives-{again}.jsonl").unlink(missing_ok=True)
     while km < args.km:
         row = done.get(index)
-        if args.reexport:
+        if again:
             if row is None:
                 break
-            row = reexport_drive(row, args.out)
-            with (args.out / "drives-reexport.jsonl").open("a", encoding="utf-8") as log:
+            row = reexport_drive(row, args.out) if args.reexport else rejudge_drive(row, args.out)
+            with (args.out / f"drives-{again}.jsonl").open("a", encoding="utf-8") as log:
                 log.write(json.dumps(row) + "\n")
         elif row is None:
             row = run_drive(
