@@ -46,12 +46,13 @@ from lidar2xodr.simulation.simulate import simulate
 #: 0.078 -> 0.066 m, lane borders 0.067 -> 0.056 m; the ramps map's figures unchanged), and
 #: on the commits "Extraction: edge lines placed from their road side ..." and "... for
 #: the sample size" (worn/busy 0.066 -> 0.059 m, max 0.124 -> 0.089 m, borders 0.056 ->
-#: 0.054 m; ramps 0.400 -> 0.397 m); the ramps map again on the commit "Export: a lane drop
-#: fades where its edge line shows it ..." (its figures unchanged to the millimetre: its
-#: error is the ramps' on 1-3 m OSM).
+#: 0.054 m; ramps 0.400 -> 0.397 m); the ramps map again on the commits "Export: a lane drop
+#: (add) fades where its stripes show it ..." and "Export: a fade the stripes do not show
+#: ..." (its figures unchanged to the millimetre, its error is the ramps' on 1-3 m OSM; the
+#: guessed fade of its lane drop is marked).
 EXPECTED = {
     ("worn_busy", 0.5, 21): "8f33eff365a9757443f3efab45c84484718813cf70d57061466cc02eb8bdae2b",
-    ("ramps", 0.7, 22): "77890bf75ca40d114e643a907ee4323595ec7dc8dced2306a3ab3d33693617e1",
+    ("ramps", 0.7, 22): "76f2fa933d804f8812b598bf213f526652bcaa424525b316d53b26135506cf6f",
 }
 #: the libraries whose floats (or serialisation) the map depends on, as they were then: a
 #: new release of one moves the last digits of a map, so with others the hashes say nothing

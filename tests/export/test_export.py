@@ -152,6 +152,13 @@ def test_lane_drop_fades_out_and_exit_is_a_junction(
     length = road.lane_sections[-1].s_m - fading.s_m
     assert eval_cubics(lane3.widths, np.array([length]))[0] == pytest.approx(0.0, abs=1e-9)
     assert lane3.successor is None
+    # no stripe shows the fade, but the lane is measured at full width up to the node at
+    # 520 m: it fades after the node, over the profile's 100 m (its flat start is placed
+    # within a few metres: 0.3 m of width in the middle)
+    widths = _third_lane_widths(doc, np.array([510.0, 570.0, 630.0]))
+    assert widths == pytest.approx(
+        _taper_m(np.array([510.0, 570.0, 630.0]), 520.0, 100.0, drop=True), abs=0.3
+    )
     assert len(doc.junctions) == 1
     ramp_types = {
         ln.type
@@ -217,6 +224,7 @@ def test_a_lane_drop_fades_where_its_edge_line_shows_it(profile: Profile) -> Non
     assert np.abs(widths - expected).max() < 0.25, (widths.tolist(), expected.tolist())
     assert widths[0] == pytest.approx(LANE_W, abs=0.05)  # full width before the node
     assert check_links(doc) == [] and check_continuity(doc) == []
+    assert not [v for r in _main_roads(doc)[1:] for c, v in r.user_data if "guessed" in c]
 
 
 ADD_EDGES = (
@@ -326,7 +334,8 @@ def test_a_measured_map_has_no_source_user_data_but_on_its_ramps(
     exported: tuple[Scenario, OpenDrive, ExportReport],
 ) -> None:
     """Measured roads carry none; the exit ramp, placed by its OSM link way, says so, and so
-    does the road whose exit lane the profile assumed (the scenario has no stripe of it)."""
+    does the road whose exit lane the profile assumed (the scenario has no stripe of it), and
+    the one whose lane drop fades over the profile's 100 m (no stripe shows the fade)."""
     _, doc, report = exported
     marked = [r for r in doc.roads if _sources(r)]
     assert [r.name for r in marked] == ["exit ramp at node 103", "exit ramp way 30"]
@@ -334,9 +343,11 @@ def test_a_measured_map_has_no_source_user_data_but_on_its_ramps(
     assert report.bridged_length_m == 0.0
     assert opendrive_to_bytes(doc).count(b'userData code="lidar2xodr:source"') == 2
     guessed = [(r.name, v) for r in doc.roads for c, v in r.user_data if c == "lidar2xodr:guessed"]
-    assert [name for name, _ in guessed] == ["way 10"]
+    assert [name for name, _ in guessed] == ["way 10", "way 20"]
     lane, start, end = guessed[0][1].split()[1:]
     assert lane == "-4" and float(end) - float(start) == pytest.approx(300.0, abs=1.0)
+    lane, start, end = guessed[1][1].split()[1:]
+    assert lane == "-3" and float(end) - float(start) == pytest.approx(100.0, abs=1.0)
 
 
 def test_a_chain_too_short_to_fit_fails_alone(profile: Profile) -> None:

@@ -355,7 +355,7 @@ def _export_chain(
         )
         for span in spans
     ]
-    roads = [_mark_guessed(r, span, aux) for r, span in zip(roads, spans, strict=True)]
+    roads = [_mark_guessed(r, span, aux, layout) for r, span in zip(roads, spans, strict=True)]
     roads = _link_roads(roads, spans)
     sigma_m = (
         _ramp_node_sigma_m(chain, roads, network, frame=frame, params=params) if sites else 0.0
@@ -401,10 +401,18 @@ def _ramp_node_sigma_m(
 _GUESSED_CODE = "lidar2xodr:guessed"
 
 
-def _mark_guessed(road: Road, span: _Span, aux: Sequence[AuxLane]) -> Road:
+def _mark_guessed(road: Road, span: _Span, aux: Sequence[AuxLane], layout: ChainLayout) -> Road:
     """``<userData code="lidar2xodr:guessed" value="lane ID S_START S_END"/>`` for every
-    stretch of a guessed auxiliary lane on the road (road s, m)."""
+    stretch of a guessed auxiliary lane, and of a lane count change's fade the stripes did
+    not show, on the road (road s, m)."""
     marks = []
+    for sec in layout.sections:
+        lo, hi = max(sec.start_m, span.start_m), min(sec.end_m, span.end_m)
+        fading = [ln.id for ln in sec.lanes if ln.fade]
+        if sec.guessed and fading and hi - lo > 1e-6:
+            marks.append(
+                (_GUESSED_CODE, f"lane {fading[0]} {lo - span.start_m:.3f} {hi - span.start_m:.3f}")
+            )
     for lane in aux:
         lo, hi = max(lane.start_m, span.start_m), min(lane.end_m, span.end_m)
         if not lane.guessed or hi - lo <= 1e-6:

@@ -47,12 +47,14 @@ class LaneSpec:
 
 @dataclass(frozen=True, slots=True)
 class ChainSection:
-    """Lanes between chain s ``start_m`` and ``end_m``; ``centre_mark`` the left edge."""
+    """Lanes between chain s ``start_m`` and ``end_m``; ``centre_mark`` the left edge;
+    ``guessed``: a fade the stripes did not show (its place or length the profile's)."""
 
     start_m: float
     end_m: float
     lanes: tuple[LaneSpec, ...]
     centre_mark: RoadMark
+    guessed: bool = False
 
 
 @dataclass(frozen=True, slots=True)
@@ -165,6 +167,7 @@ class LaneFade:
     start_m: float
     end_m: float
     dropped: bool
+    guessed: bool = False  # the profile's place or length, not the stripes'
 
 
 def _default_fade(
@@ -174,9 +177,9 @@ def _default_fade(
     group that counts the lane, ending (drop) or starting (add) at the change."""
     if dropped:
         length = min(taper.length_m, (before[1] - before[0]) / 3)
-        return LaneFade(before[1] - length, before[1], True)
+        return LaneFade(before[1] - length, before[1], True, guessed=True)
     length = min(taper.length_m, (after[1] - after[0]) / 3)
-    return LaneFade(after[0], after[0] + length, False)
+    return LaneFade(after[0], after[0] + length, False, guessed=True)
 
 
 def measured_taper(
@@ -201,8 +204,10 @@ def measured_taper(
     w (1 - 3u^2 + 2u^3) from full width w (here a high percentile of the widths on the
     counting side; in the map the fitted width where the fade meets the lane's body) over a
     length of ``taper.min_length_m``..``search_m`` that contains the OSM node, fitted to the
-    samples (least squares, each residual capped); None with fewer than
-    ``taper.min_points`` width samples on either side."""
+    samples (least squares, each residual capped). With fewer than ``taper.min_points``
+    edge line points on the other side, the samples of the counting side place a fade of
+    the profile's ``taper.length_m`` (the lane seen at full width up to the node fades
+    after it); None with fewer on the counting side."""
     near = taper.search_m
     measured = _measured_width(borders, lanes, offset_m)
     if measured is None:
@@ -216,15 +221,19 @@ def measured_taper(
     )
     keep = (d_far >= taper.min_width_m) & (d_far <= taper.max_width_m)
     s_far, d_far = s_far[keep], d_far[keep]
-    if len(s_far) < taper.min_points or len(s_own) < taper.min_points:
+    if len(s_own) < taper.min_points:
         return None
+    lengths = np.arange(taper.min_length_m, near + 1e-9, _FADE_LENGTH_STEP_M)
+    if len(s_far) < taper.min_points:  # its edge line unseen: where it starts, not how long
+        s_far, d_far = s_far[:0], d_far[:0]
+        lengths = np.array([min(taper.length_m, near)])
     full = float(np.percentile(w_own, _FULL_WIDTH_PERCENTILE))
     sign = 1.0 if dropped else -1.0  # mirrored: an add is a drop read against the driving
     x = sign * (np.concatenate([s_own, s_far]) - boundary_m)
     w = np.concatenate([w_own, d_far])
     best: tuple[float, float, float] | None = None
     cap = _FADE_RESIDUAL_CAP_M**2
-    for length in np.arange(taper.min_length_m, near + 1e-9, _FADE_LENGTH_STEP_M):
+    for length in lengths:
         # the node lies inside the fade
         for start in np.arange(-length, 1e-9, _FADE_START_STEP_M):
             u = np.clip((x - start) / length, 0.0, 1.0)
@@ -234,9 +243,10 @@ def measured_taper(
                 best = (cost, float(start), float(length))
     assert best is not None
     _, start, length = best
+    guessed = len(s_far) == 0  # where it starts is seen, its length is the profile's
     if dropped:
-        return LaneFade(boundary_m + start, boundary_m + start + length, True)
-    return LaneFade(boundary_m - start - length, boundary_m - start, False)
+        return LaneFade(boundary_m + start, boundary_m + start + length, True, guessed)
+    return LaneFade(boundary_m - start - length, boundary_m - start, False, guessed)
 
 
 def lane_count(piece: Piece) -> int:
@@ -478,7 +488,7 @@ def _fading(
         else ln
         for ln in lanes
     )
-    return ChainSection(start, end, inner, base.centre_mark)
+    return ChainSection(start, end, inner, base.centre_mark, found.guessed)
 
 
 # --------------------------------------------------------------------------- road pieces
