@@ -49,10 +49,11 @@ from lidar2xodr.simulation.simulate import simulate
 #: 0.054 m; ramps 0.400 -> 0.397 m); the ramps map again on the commits "Export: a lane drop
 #: (add) fades where its stripes show it ..." and "Export: a fade the stripes do not show
 #: ..." (its figures unchanged to the millimetre, its error is the ramps' on 1-3 m OSM; the
-#: guessed fade of its lane drop is marked).
+#: guessed fade of its lane drop is marked), and on the commit "Export: an exit (entry) lane
+#: opens (closes) over the taper its edge line shows ..." (lane borders 0.441 -> 0.442 m).
 EXPECTED = {
     ("worn_busy", 0.5, 21): "8f33eff365a9757443f3efab45c84484718813cf70d57061466cc02eb8bdae2b",
-    ("ramps", 0.7, 22): "76f2fa933d804f8812b598bf213f526652bcaa424525b316d53b26135506cf6f",
+    ("ramps", 0.7, 22): "2c1be4af34a4d2de14b453689d4b059c7e1d507ebeab5ee02a524879812c2565",
 }
 #: the libraries whose floats (or serialisation) the map depends on, as they were then: a
 #: new release of one moves the last digits of a map, so with others the hashes say nothing

@@ -4,6 +4,7 @@ map has the lane, the ramp branches from it, and CARLA can drive from it onto th
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import replace
 
 import numpy as np
@@ -15,7 +16,7 @@ from lidar2xodr.export import export_map
 from lidar2xodr.export.aux_lanes import AuxLane, with_aux_lanes
 from lidar2xodr.export.roads import ChainLayout, ChainSection, LaneSpec
 from lidar2xodr.geometry import eval_cubics
-from lidar2xodr.model import Stripe
+from lidar2xodr.model import FloatArray, Stripe
 from lidar2xodr.model.opendrive import Cubic, OpenDrive, Road, RoadMark
 
 from .scenario import FRAME, LANE_W, Scenario, build, truth_xyz
@@ -29,9 +30,15 @@ def profile() -> Profile:
     return load_profile("de_motorway")
 
 
-def _with_aux_stripe(sc: Scenario, s_range: tuple[float, float]) -> Scenario:
+def _with_aux_stripe(
+    sc: Scenario,
+    s_range: tuple[float, float],
+    width_m: Callable[[FloatArray], FloatArray] | None = None,
+) -> Scenario:
     """Each result whose segment overlaps ``s_range`` (road s) gets an unmatched solid
-    stripe at ``EDGE_T`` over the overlap, in its segment frame, 2 m spacing."""
+    stripe at ``EDGE_T`` over the overlap, in its segment frame, 2 m spacing; with
+    ``width_m``, the lane's width at s instead of ``AUX_W`` (points nearer than 2.5 m to
+    the last lane left out, as the search leaves them)."""
     results = []
     for seg, res in zip(sc.segments, sc.results, strict=False):
         assert seg.id == res.segment_id
@@ -40,8 +47,15 @@ def _with_aux_stripe(sc: Scenario, s_range: tuple[float, float]) -> Scenario:
         if b - a < 4.0:
             results.append(res)
             continue
-        pts = truth_xyz(np.arange(a, b, 2.0), EDGE_T) - seg.origin.translation_m
-        stripe = Stripe(pts, (), "solid", None, 0.30)
+        s = np.arange(a, b, 2.0)
+        width = np.full_like(s, AUX_W) if width_m is None else width_m(s)
+        s, width = s[width >= 2.5], width[width >= 2.5]
+        if len(s) < 2:
+            results.append(res)
+            continue
+        t = LANE_W / 2 - 3 * LANE_W - width
+        pts = np.array([truth_xyz(s[k : k + 1], float(t[k]))[0] for k in range(len(s))])
+        stripe = Stripe(pts - seg.origin.translation_m, (), "solid", None, 0.30)
         results.append(replace(res, stripes=(*res.stripes, stripe)))
     return replace(sc, results=results + sc.results[len(results) :])
 
@@ -82,6 +96,58 @@ def test_an_exit_lane_seen_in_the_stripes_is_in_the_map_and_the_ramp_leaves_it(
     # the line a driver crosses to reach it is broken
     lane3 = next(ln for ln in incoming.lane_sections[-1].right if ln.id == -3)
     assert lane3.road_marks[0].type == "broken"
+    assert check_links(doc) == [] and check_continuity(doc) == []
+
+
+def _opening(s: FloatArray) -> FloatArray:
+    """An exit lane opening over road s 60-120 m (the profile's 60 m taper), full after."""
+    u = np.clip((s - 60.0) / 60.0, 0.0, 1.0)
+    return AUX_W * (3.0 * u**2 - 2.0 * u**3)
+
+
+def test_an_exit_lane_opens_where_its_edge_line_shows_the_taper(profile: Profile) -> None:
+    """The outermost points of the exit lane's edge line lie in its taper (from 2.5 m right
+    of the last lane on, road s 98 m here): the lane opens over the taper they show, not
+    over a taper before the first of them."""
+    sc = _with_aux_stripe(build(ramp="exit"), (60.0, 300.0), _opening)
+    doc = _export(sc, profile)
+    (ramp,) = [r for r in doc.roads if r.name == "exit ramp at node 103"]
+    assert ramp.predecessor is not None
+    incoming = {r.id: r for r in doc.roads}[ramp.predecessor.element_id]
+    first_aux = next(
+        k for k, sec in enumerate(incoming.lane_sections) if -4 in _driving(incoming, k)
+    )
+    opening = incoming.lane_sections[first_aux]
+    assert opening.s_m == pytest.approx(60.0 - 0.3, abs=3.0)  # the old code: 40 m
+    lane = next(ln for ln in opening.right if ln.id == -4)
+    at = np.array([75.0, 90.0, 105.0])
+    widths = eval_cubics(lane.widths, at - 0.3 - opening.s_m)
+    assert widths == pytest.approx(_opening(at), abs=0.3)
+    assert check_links(doc) == [] and check_continuity(doc) == []
+
+
+def _closing(s: FloatArray) -> FloatArray:
+    """An entry lane at full width to road s 380 m, closing over the 60 m after."""
+    u = np.clip((s - 380.0) / 60.0, 0.0, 1.0)
+    return AUX_W * (1.0 - 3.0 * u**2 + 2.0 * u**3)
+
+
+def test_an_entry_lane_closes_where_its_edge_line_shows_the_taper(profile: Profile) -> None:
+    """The mirror image: the entry lane's edge line is seen into its closing taper (to road
+    s 402 m, where it comes nearer than 2.5 m): the lane closes over the taper it shows,
+    ending at 440 m, not a taper after its last point (about 460 m)."""
+    sc = _with_aux_stripe(build(ramp="entry"), (300.0, 500.0), _closing)
+    doc = _export(sc, profile)
+    (ramp,) = [r for r in doc.roads if r.name == "entry ramp at node 103"]
+    assert ramp.successor is not None
+    outgoing = {r.id: r for r in doc.roads}[ramp.successor.element_id]
+    with_aux = [k for k in range(len(outgoing.lane_sections)) if -4 in _driving(outgoing, k)]
+    ends = outgoing.lane_sections[with_aux[-1] + 1].s_m  # the first section without it
+    start = truth_xyz(np.array([300.0]), 0.0)[0]
+    offset = float(
+        np.hypot(outgoing.plan_view[0].x_m - start[0], outgoing.plan_view[0].y_m - start[1])
+    )
+    assert ends + 300.0 + offset == pytest.approx(440.0, abs=3.0)
     assert check_links(doc) == [] and check_continuity(doc) == []
 
 

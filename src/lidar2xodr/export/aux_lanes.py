@@ -15,9 +15,11 @@ Here, per ramp site of a chain (:mod:`.junctions`), the unmatched stripes of the
 those ``min_width_m``..``max_width_m`` right of the last lane's right border, in a run that
 reaches the junction with gaps of at most ``max_gap_m``, are the auxiliary lane's edge. The
 lane (type ``driving``: traffic drives on it) is added to the layout right of the last lane,
-at the median measured width, from ``taper_m`` before the first such stripe point (fading in)
-to the junction, or from the junction to ``taper_m`` after the last (fading out); the
-shoulder moves one id out. A site with fewer than ``min_points`` such points gets none.
+at the median measured width, from the junction up to its taper of ``taper_m`` (fading in
+before an exit, out after an entry); the taper holds the outermost point of the run, where
+the points show it (a line seen into the taper is nearer the last lane there), else it lies
+just beyond that point. The shoulder moves one id out. A site with fewer than
+``min_points`` such points gets none.
 """
 
 from __future__ import annotations
@@ -103,11 +105,30 @@ def find_aux_lane(
         return None
     s, d = s[:run], d[:run]
     width = round(float(np.median(d)), 3)
+    taper = settings.taper_m
     if kind == "exit":
-        start = max(float(s.min()) - settings.taper_m, 0.0)
-        return AuxLane(kind, start, junction_s_m, width, min(settings.taper_m, float(s.min())))
-    end = min(float(s.max()) + settings.taper_m, plan.length_m)
-    return AuxLane(kind, junction_s_m, end, width, end - float(s.max()))
+        opened = _taper_end(-s, d, width=width, taper_m=taper)  # mirrored: s from the junction
+        start = max(-opened - taper, 0.0)
+        return AuxLane(kind, start, junction_s_m, width, min(taper, -opened))
+    closed = _taper_end(s, d, width=width, taper_m=taper)
+    end = min(closed + taper, plan.length_m)
+    return AuxLane(kind, junction_s_m, end, width, end - closed)
+
+
+def _taper_end(s: FloatArray, d: FloatArray, *, width: float, taper_m: float) -> float:
+    """Where the lane's full width ends, its fade out (w (1 - 3u^2 + 2u^3) over ``taper_m``)
+    fitted to its edge line's offsets ``d`` at ``s`` (s growing away from the junction):
+    at the last point or up to a taper before it, as its points show (the outermost ones
+    lie in the fade when the line is seen that far). Least squares over a 1 m grid; a line
+    seen at full width to its end ends the full width there."""
+    last = float(s.max())
+    best_end, best_cost = last, np.inf
+    for end in np.arange(last, last - taper_m - 1e-9, -1.0):
+        u = np.clip((s - end) / taper_m, 0.0, 1.0)
+        cost = float(((d - width * (1.0 - 3.0 * u**2 + 2.0 * u**3)) ** 2).sum())
+        if cost < best_cost - 1e-12:
+            best_end, best_cost = float(end), cost
+    return best_end
 
 
 def guessed_aux_lane(
