@@ -133,8 +133,7 @@ class _Pool:
             # the first submit waits for the workers to be started (the fork server's
             # imports): a thread waits for it, not this process's segmentation
             starting = threading.Thread(
-                target=lambda: [pool.submit(warm_up, tuple(warm)) for _ in range(self._jobs)],
-                daemon=True,
+                target=_warm_workers, args=(pool, self._jobs, tuple(warm)), daemon=True
             )
             starting.start()
             self._pool = pool
@@ -203,6 +202,16 @@ def _on_pool(
     finally:
         for future in futures:
             future.cancel()
+
+
+def _warm_workers(pool: ProcessPoolExecutor, jobs: int, modules: tuple[str, ...]) -> None:
+    """One :func:`warm_up` per worker (a pool that cannot start its workers is left to the
+    runs, which record why for every segment)."""
+    try:
+        for _ in range(jobs):
+            pool.submit(warm_up, modules)
+    except (BrokenProcessPool, RuntimeError):
+        return
 
 
 def warm_up(modules: Sequence[str]) -> None:
