@@ -4,8 +4,9 @@ For each ``--lengths-km``: simulates a ``--scenario`` drive of that length (the 
 roads have OSM ways of a few hundred metres), then runs ``lidar2xodr build`` on it in a fresh
 process (``--jobs``, default all cores), timing it from process start to map written and
 taking the peak resident memory of that process and its workers (``ru_maxrss`` of the
-process and of its children). Writes ``benchmarks/results/scale.md`` and a plot of time per
-km and peak memory against km (``scale.png``). Drives are kept in ``benchmarks/work/scale``.
+process and of its children, and the workers' own peaks from ``run_stats.json``). Writes
+``benchmarks/results/scale.md`` and a plot of time per km and peak memory against km
+(``scale.png``). Drives are kept in ``benchmarks/work/scale``.
 The simulator makes drives of up to 120 km.
 Run: ``python benchmarks/bench_scale.py [--lengths-km 5 20 50] [--jobs 2]``.
 """
@@ -74,7 +75,10 @@ def _build(sim: Path, jobs: int) -> dict[str, Any]:
         int(line.split()[1]) for line in done.stderr.splitlines() if line.startswith("PEAK_KB")
     )
     stats = json.loads((sim / "ws" / "run_stats.json").read_text(encoding="utf-8"))
-    return {"wall_s": wall_s, "peak_mb": peak_kb / 1024, "stats": stats}
+    # a fork server's workers are not this process's children: their own peaks are in the
+    # run summary, which each task reports
+    peak_mb = max(peak_kb / 1024, float(stats.get("peak_memory_mb", 0.0)))
+    return {"wall_s": wall_s, "peak_mb": peak_mb, "stats": stats}
 
 
 def main() -> None:
