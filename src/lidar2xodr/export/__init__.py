@@ -479,8 +479,22 @@ def _aux_lanes(
                     profile.lanes.aux_lane_length_m,
                 )
         if lane is not None:
-            out.append(lane)
+            out.append(_at_road_joints(lane, spans, params.min_piece_length_m))
     return out
+
+
+def _at_road_joints(lane: AuxLane, spans: Sequence[_Span], near_m: float) -> AuxLane:
+    """The lane's far end (where it opens before an exit, closes after an entry) moved onto
+    a road joint less than ``near_m`` away, keeping where its taper meets its full width: a
+    lane section of a few centimetres at a road's end is one no tool routes through."""
+    joints = [s.start_m for s in spans] + [spans[-1].end_m] if spans else []
+    far = lane.start_m if lane.kind == "exit" else lane.end_m
+    nearest = min(joints, key=lambda j: abs(j - far), default=far)
+    if abs(nearest - far) >= near_m or abs(nearest - far) < 1e-9:
+        return lane
+    if lane.kind == "exit":
+        return replace(lane, start_m=nearest, taper_m=lane.taper_m - (nearest - far))
+    return replace(lane, end_m=nearest, taper_m=lane.taper_m + (nearest - far))
 
 
 def _profile_knots(s_m: FloatArray, max_spacing_m: float) -> FloatArray:
