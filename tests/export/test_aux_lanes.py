@@ -245,3 +245,20 @@ def test_an_entry_lane_that_runs_into_a_lane_drop_ends_where_the_drop_begins() -
     assert [len(sec.lanes) for sec in out.sections if sec.start_m >= 200.0] == [3, 2]
     late = AuxLane("entry", 150.0, 330.0, AUX_W, 60.0)  # 50 m before the drop: no room
     assert with_aux_lanes(layout, [late], edge=solid, separator=broken) == layout
+
+
+def test_an_exit_or_entry_lane_end_near_a_road_joint_moves_onto_it() -> None:
+    """A lane section of centimetres at a road's end is a lanelet no route reaches: the far
+    end of an exit (entry) lane less than ``near_m`` from a road joint moves onto it, and
+    where its taper meets its full width stays; farther ends stay where they are."""
+    from lidar2xodr.export import _at_road_joints, _Span
+
+    spans = [_Span(0.0, 18.7, 0, None), _Span(18.7, 327.6, 1, None)]
+    exit_lane = AuxLane("exit", 18.5, 327.6, 3.5, 60.0)
+    moved = _at_road_joints(exit_lane, spans, 5.0)
+    assert (moved.start_m, moved.start_m + moved.taper_m) == pytest.approx((18.7, 78.5))
+    entry_lane = AuxLane("entry", 0.0, 324.0, 3.5, 60.0)
+    moved = _at_road_joints(entry_lane, spans, 5.0)
+    assert (moved.end_m, moved.end_m - moved.taper_m) == pytest.approx((327.6, 264.0))
+    far = AuxLane("exit", 10.0, 327.6, 3.5, 60.0)
+    assert _at_road_joints(far, spans, 5.0) == far
