@@ -37,6 +37,7 @@ from lidar2xodr.export.roads import (
     ChainSection,
     LaneSpec,
     border_offsets,
+    fade_share,
     outside_offsets,
 )
 from lidar2xodr.export.stitch import Chain
@@ -116,7 +117,7 @@ def find_aux_lane(
 
 
 def _taper_end(s: FloatArray, d: FloatArray, *, width: float, taper_m: float) -> float:
-    """Where the lane's full width ends, its fade out (w (1 - 3u^2 + 2u^3) over ``taper_m``)
+    """Where the lane's full width ends, its fade out (:func:`.roads.fade_share` over ``taper_m``)
     fitted to its edge line's offsets ``d`` at ``s`` (s growing away from the junction):
     at the last point or up to a taper before it, as its points show (the outermost ones
     lie in the fade when the line is seen that far). Least squares over a 1 m grid; a line
@@ -124,8 +125,7 @@ def _taper_end(s: FloatArray, d: FloatArray, *, width: float, taper_m: float) ->
     last = float(s.max())
     best_end, best_cost = last, np.inf
     for end in np.arange(last, last - taper_m - 1e-9, -1.0):
-        u = np.clip((s - end) / taper_m, 0.0, 1.0)
-        cost = float(((d - width * (1.0 - 3.0 * u**2 + 2.0 * u**3)) ** 2).sum())
+        cost = float(((d - width * fade_share((s - end) / taper_m)) ** 2).sum())
         if cost < best_cost - 1e-12:
             best_end, best_cost = float(end), cost
     return best_end

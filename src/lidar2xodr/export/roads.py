@@ -182,6 +182,13 @@ def _default_fade(
     return LaneFade(after[0], after[0] + length, False, guessed=True)
 
 
+def fade_share(u: FloatArray) -> FloatArray:
+    """The share of its full width a fading lane keeps at ``u`` (0..1) of its fade out:
+    1 - 3u^2 + 2u^3, zero slope at both ends (the cubic :func:`_fading` writes)."""
+    u = np.clip(u, 0.0, 1.0)
+    return 1.0 - 3.0 * u**2 + 2.0 * u**3
+
+
 def measured_taper(
     chain: Chain,
     plan: PlanFit,
@@ -236,8 +243,7 @@ def measured_taper(
     for length in lengths:
         # the node lies inside the fade
         for start in np.arange(-length, 1e-9, _FADE_START_STEP_M):
-            u = np.clip((x - start) / length, 0.0, 1.0)
-            model = full * (1.0 - 3.0 * u**2 + 2.0 * u**3)
+            model = full * fade_share((x - start) / length)
             cost = float(np.minimum((w - model) ** 2, cap).sum())
             if best is None or cost < best[0]:
                 best = (cost, float(start), float(length))
