@@ -9,12 +9,14 @@ quaternions (x, y, z, w), REP-103.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
 from lidar2xodr.errors import BagError
+from lidar2xodr.io.bag.packed import Block
 from lidar2xodr.io.bag.typestore import stamp_ns as _stamp_ns
 from lidar2xodr.model import FloatArray, ImuSamples, IntArray, Trajectory
 
@@ -65,39 +67,123 @@ class Rows:
             self._rows = []
 
 
+@dataclass(frozen=True, slots=True)
+class FixColumns:
+    """The NavSatFix fields of a topic's messages, one row each, in their bag order.
+
+    ``time_ns`` is the header stamp (the bag time where it is zero); ``variance_m2`` (N, 2)
+    the east and north variances (``position_covariance[0]`` and ``[4]``); ``frame`` (N,)
+    indexes ``frame_ids``, the header frame ids.
+    """
+
+    time_ns: IntArray
+    lla: FloatArray  # (N, 3) lat deg, lon deg, alt m
+    variance_m2: FloatArray
+    covariance_type: IntArray
+    status: IntArray
+    frame: IntArray
+    frame_ids: tuple[str, ...]
+
+    @staticmethod
+    def of(messages: Messages) -> FixColumns:
+        """The columns of deserialised NavSatFix ``messages``."""
+        times, table, codes = Rows(np.int64), Rows(np.float64, 5), Rows(np.int64, 3)
+        names: dict[str, int] = {}
+        for _, bag_ns, msg in messages:
+            cov = msg.position_covariance
+            times.append(_stamp_ns(msg.header.stamp) or bag_ns)
+            table.append((msg.latitude, msg.longitude, msg.altitude, cov[0], cov[4]))
+            frame = names.setdefault(str(msg.header.frame_id), len(names))
+            codes.append((int(msg.position_covariance_type), int(msg.status.status), frame))
+        rows, code = table.array(), codes.array()
+        return FixColumns(
+            times.array(),
+            rows[:, :3],
+            rows[:, 3:],
+            code[:, 0],
+            code[:, 1],
+            code[:, 2],
+            tuple(names),
+        )
+
+    @staticmethod
+    def of_block(block: Block, bag_ns: IntArray) -> FixColumns:
+        """The columns of a :class:`~.packed.Block` of NavSatFix (``bag_ns`` (N,) their bag
+        times)."""
+        table = block.fields
+        lla = np.column_stack([table["latitude"], table["longitude"], table["altitude"]])
+        cov = table["position_covariance"]
+        return FixColumns(
+            np.where(block.stamp_ns != 0, block.stamp_ns, bag_ns),
+            lla.astype(np.float64),
+            np.column_stack([cov[:, 0], cov[:, 4]]).astype(np.float64),
+            table["position_covariance_type"].astype(np.int64),
+            table["status"].astype(np.int64),
+            np.zeros(len(table), np.int64),
+            (block.frame_id,),
+        )
+
+    @staticmethod
+    def joined(parts: Sequence[FixColumns]) -> FixColumns:
+        """The rows of ``parts``, one after the other."""
+        names: dict[str, int] = {}
+        frames = []
+        for part in parts:
+            ids = np.array([names.setdefault(n, len(names)) for n in part.frame_ids], np.int64)
+            frames.append(ids[part.frame] if ids.size else part.frame)
+        arrays = {f: np.concatenate([getattr(p, f) for p in parts]) for f in _FIX_ARRAYS}
+        return FixColumns(**arrays, frame=np.concatenate(frames), frame_ids=tuple(names))
+
+    def head(self, count: int) -> FixColumns:
+        """The first ``count`` rows."""
+        return replace(self, **{f: getattr(self, f)[:count] for f in (*_FIX_ARRAYS, "frame")})
+
+
+_FIX_ARRAYS = ("time_ns", "lla", "variance_m2", "covariance_type", "status")
+
+
+def same_columns(a: FixColumns | ImuColumns, b: FixColumns | ImuColumns) -> bool:
+    """Whether two column sets hold the same rows (NaN equal to NaN)."""
+    for name in a.__slots__:
+        x, y = getattr(a, name), getattr(b, name)
+        same = x == y if isinstance(x, tuple) else np.array_equal(x, y, equal_nan=True)
+        if not same:
+            return False
+    return True
+
+
 def read_fixes(
     messages: Messages, *, where: str
 ) -> tuple[IntArray, FloatArray, FloatArray, FloatArray, FloatArray, str, IntArray]:
-    """Valid fixes sorted by header time: time ns, lat deg, lon deg, alt m, sigma m, frame_id,
-    status (NavSatStatus: 0 single-point fix, 1 SBAS, 2 GBAS / RTK).
+    """:func:`valid_fixes` of deserialised NavSatFix ``messages``."""
+    return valid_fixes(FixColumns.of(messages), where=where)
+
+
+def valid_fixes(
+    columns: FixColumns, *, where: str
+) -> tuple[IntArray, FloatArray, FloatArray, FloatArray, FloatArray, str, IntArray]:
+    """Valid fixes sorted by header time: time ns, lat deg, lon deg, alt m, sigma m, frame_id
+    (of the last valid fix that names one), status (NavSatStatus: 0 single-point fix, 1 SBAS,
+    2 GBAS / RTK).
 
     Fixes with status NO_FIX or non-finite values are dropped. ``sigma`` is the mean of the
     east and north standard deviations of the covariance (NaN if unknown).
     """
-    times, table, states = Rows(np.int64), Rows(np.float64, 4), Rows(np.int64)
-    frame_id = BASE_FRAME
-    for _, bag_ns, msg in messages:
-        values = (msg.latitude, msg.longitude, msg.altitude)
-        if int(msg.status.status) < 0 or not all(math.isfinite(v) for v in values):
-            continue
-        cov = msg.position_covariance
-        sigma = math.sqrt(max(cov[0], 0.0)) / 2 + math.sqrt(max(cov[4], 0.0)) / 2
-        if int(msg.position_covariance_type) == 0:
-            sigma = math.nan
-        times.append(_stamp_ns(msg.header.stamp) or bag_ns)
-        table.append((*values, sigma))
-        states.append(int(msg.status.status))
-        frame_id = str(msg.header.frame_id) or frame_id
-    if not len(times):
+    valid = np.flatnonzero((columns.status >= 0) & np.isfinite(columns.lla).all(axis=1))
+    if not valid.size:
         msg_ = f"{where} has no valid fix"
         raise BagError(msg_)
-    stamps = times.array()
+    std = np.sqrt(np.maximum(columns.variance_m2[valid], 0.0))
+    sigma = std[:, 0] / 2 + std[:, 1] / 2
+    sigma[columns.covariance_type[valid] == 0] = math.nan
+    named = np.array([bool(n) for n in columns.frame_ids], dtype=bool)
+    hits = valid[named[columns.frame[valid]]] if named.size else valid[:0]
+    frame_id = columns.frame_ids[columns.frame[hits[-1]]] if hits.size else BASE_FRAME
+    stamps = columns.time_ns[valid]
     order = np.argsort(stamps, kind="stable")
-    time_ns = stamps[order]
-    rows = table.array()[order]
-    lat, lon, alt, sigma_m = (rows[:, i].copy() for i in range(4))
-    status_arr = states.array()[order]
-    return time_ns, lat, lon, alt, sigma_m, frame_id, status_arr
+    lla = columns.lla[valid[order]]
+    lat, lon, alt = (lla[:, i].copy() for i in range(3))
+    return stamps[order], lat, lon, alt, sigma[order], frame_id, columns.status[valid[order]]
 
 
 def _orientation(msg: Any) -> tuple[float, float, float, float] | None:
@@ -162,8 +248,79 @@ def imu_samples(
     return orientation, accel
 
 
+@dataclass(frozen=True, slots=True)
+class ImuColumns:
+    """The Imu fields the poses use, one row per message, in their bag order: ``time_ns``
+    the header stamp (the bag time where it is zero), ``orientation_xyzw`` (N, 4),
+    ``orientation_variance`` (N,) ``orientation_covariance[0]``, ``accel_mps2`` (N, 3)."""
+
+    time_ns: IntArray
+    orientation_xyzw: FloatArray
+    orientation_variance: FloatArray
+    accel_mps2: FloatArray
+
+    @staticmethod
+    def of(messages: Messages) -> ImuColumns:
+        """The columns of deserialised Imu ``messages``."""
+        times, table = Rows(np.int64), Rows(np.float64, 8)
+        for _, bag_ns, msg in messages:
+            q, a = msg.orientation, msg.linear_acceleration
+            times.append(_stamp_ns(msg.header.stamp) or bag_ns)
+            table.append((q.x, q.y, q.z, q.w, msg.orientation_covariance[0], a.x, a.y, a.z))
+        rows = table.array()
+        return ImuColumns(times.array(), rows[:, :4], rows[:, 4], rows[:, 5:])
+
+    @staticmethod
+    def of_block(block: Block, bag_ns: IntArray) -> ImuColumns:
+        """The columns of a :class:`~.packed.Block` of Imu (``bag_ns`` (N,) their bag times)."""
+        table = block.fields
+        return ImuColumns(
+            np.where(block.stamp_ns != 0, block.stamp_ns, bag_ns),
+            table["orientation"].astype(np.float64),
+            table["orientation_covariance"][:, 0].astype(np.float64),
+            table["linear_acceleration"].astype(np.float64),
+        )
+
+    @staticmethod
+    def joined(parts: Sequence[ImuColumns]) -> ImuColumns:
+        """The rows of ``parts``, one after the other."""
+        arrays = {n: np.concatenate([getattr(p, n) for p in parts]) for n in _IMU_ARRAYS}
+        return ImuColumns(**arrays)
+
+    def head(self, count: int) -> ImuColumns:
+        """The first ``count`` rows."""
+        return ImuColumns(**{n: getattr(self, n)[:count] for n in _IMU_ARRAYS})
+
+    def with_orientation(self) -> np.ndarray[tuple[int], np.dtype[np.intp]]:
+        """Rows that carry an orientation (see :func:`_orientation`)."""
+        q = self.orientation_xyzw
+        usable = (self.orientation_variance != -1.0) & np.isfinite(q).all(axis=1)
+        return np.flatnonzero(usable & (q != 0.0).any(axis=1))
+
+
+_IMU_ARRAYS = ("time_ns", "orientation_xyzw", "orientation_variance", "accel_mps2")
+
+
 def imu_series(
     messages: Messages,
+    at_ns: IntArray,
+    *,
+    where: str,
+    mounting_xyzw: FloatArray | None = None,
+    outage_gap_s: float | None = None,
+) -> tuple[FloatArray, FloatArray, ImuSamples | None]:
+    """:func:`imu_series_of` deserialised Imu ``messages``."""
+    return imu_series_of(
+        ImuColumns.of(messages),
+        at_ns,
+        where=where,
+        mounting_xyzw=mounting_xyzw,
+        outage_gap_s=outage_gap_s,
+    )
+
+
+def imu_series_of(
+    columns: ImuColumns,
     at_ns: IntArray,
     *,
     where: str,
@@ -176,23 +333,16 @@ def imu_series(
     without such a gap."""
     from scipy.spatial.transform import Rotation, Slerp
 
-    times, quats, accels = Rows(np.int64), Rows(np.float64, 4), Rows(np.float64, 3)
-    for _, bag_ns, msg in messages:
-        quat = _orientation(msg)
-        if quat is not None:
-            times.append(_stamp_ns(msg.header.stamp) or bag_ns)
-            quats.append(quat)
-            a = msg.linear_acceleration
-            accels.append((float(a.x), float(a.y), float(a.z)))
-    if not len(times):
+    rows = columns.with_orientation()
+    if not rows.size:
         msg_ = f"{where} has no valid orientation"
         raise BagError(msg_)
-    stamps = times.array()
+    stamps = columns.time_ns[rows]
     order = np.argsort(stamps, kind="stable")
     t_ns = stamps[order]
     t_ns, unique = np.unique(t_ns, return_index=True)
-    q_arr = quats.array()[order][unique]
-    a_arr = accels.array()[order][unique]
+    q_arr = columns.orientation_xyzw[rows][order][unique]
+    a_arr = columns.accel_mps2[rows][order][unique]
     if mounting_xyzw is not None:
         mounting = Rotation.from_quat(mounting_xyzw)
         q_arr = (Rotation.from_quat(q_arr) * mounting.inv()).as_quat()

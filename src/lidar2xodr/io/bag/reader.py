@@ -10,10 +10,10 @@ from __future__ import annotations
 
 import contextlib
 import logging
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
 from types import TracebackType
-from typing import Any, Self
+from typing import Any, Self, TypeVar
 
 import numpy as np
 from rosbags.highlevel import AnyReader
@@ -21,15 +21,19 @@ from rosbags.highlevel import AnyReader
 from lidar2xodr.errors import BagError
 from lidar2xodr.io.bag.clocks import ClockRange, ClockSpan, edge_stamps, usable_span
 from lidar2xodr.io.bag.ins import (
+    _BLOCK_ROWS,
     BASE_FRAME,
+    FixColumns,
+    ImuColumns,
     antenna_to_base,
     imu_frame,
-    imu_series,
+    imu_series_of,
     odometry_trajectory,
     orientation_problem,
-    read_fixes,
     read_inspva,
+    same_columns,
     track_orientation,
+    valid_fixes,
 )
 from lidar2xodr.io.bag.lidar import (
     CUSTOM_POINT_NAMES,
@@ -40,6 +44,7 @@ from lidar2xodr.io.bag.lidar import (
     is_custom_msg,
 )
 from lidar2xodr.io.bag.objects import detected_object
+from lidar2xodr.io.bag.packed import IMU_FIELDS, NAVSATFIX_FIELDS, Fields, header_block
 from lidar2xodr.io.bag.storage import (
     MESSAGE_ERRORS,
     ROSBAGS_ERRORS,
@@ -60,6 +65,8 @@ from lidar2xodr.io.bag.topics import (
 from lidar2xodr.io.bag.transforms import base_frame_of, chain, constant_edges, static_edges
 from lidar2xodr.io.bag.typestore import (
     CUSTOM_MSGS,
+    IMU,
+    NAVSATFIX,
     POINTCLOUD2,
     TFMESSAGE,
     stamp_ns,
@@ -78,6 +85,26 @@ from lidar2xodr.model import (
 log = logging.getLogger(__name__)
 
 _NO_LEVER_ARM = "its positions are taken as {}'s (no lever arm)"
+
+_T = TypeVar("_T")
+_Columns = TypeVar("_Columns", FixColumns, ImuColumns)
+#: the message type and the fields after its header of each column set
+_PACKED: dict[type[FixColumns | ImuColumns], tuple[str, Fields]] = {
+    FixColumns: (NAVSATFIX, NAVSATFIX_FIELDS),
+    ImuColumns: (IMU, IMU_FIELDS),
+}
+
+
+def _blocks(items: Iterable[_T], size: int) -> Iterator[list[_T]]:
+    """``items`` in lists of ``size`` (the last one shorter)."""
+    block: list[_T] = []
+    for item in items:
+        block.append(item)
+        if len(block) == size:
+            yield block
+            block = []
+    if block:
+        yield block
 
 
 class DriveReader:
@@ -568,8 +595,8 @@ class DriveReader:
     def _fix_trajectory(self, *, with_imu: bool, outage_gap_s: float | None) -> Trajectory:
         fix = self.selection.fix
         assert fix is not None
-        time_ns, lat, lon, alt, sigma_m, frame_id, status = read_fixes(
-            self._messages(fix), where=f"{self.name}: GNSS topic {fix}"
+        time_ns, lat, lon, alt, sigma_m, frame_id, status = valid_fixes(
+            self._columns(fix, FixColumns), where=f"{self.name}: GNSS topic {fix}"
         )
         orientation, accel, outage = (
             self._imu_samples(time_ns, outage_gap_s)
@@ -585,6 +612,30 @@ class DriveReader:
         return Trajectory(
             time_ns, lat, lon, alt, orientation, sigma_m, frame_id, source, status, accel, outage
         )
+
+    def _columns(self, topic: str, kind: type[_Columns]) -> _Columns:
+        """The columns of a NavSatFix or Imu topic, a block of :data:`~.ins._BLOCK_ROWS`
+        messages at a time: decoded in one piece (:func:`~.packed.header_block`) where the
+        block's first message agrees with rosbags, else deserialised message by message."""
+        assert self._reader is not None
+        ros1 = not self._reader.is2
+        msgtype, fields = _PACKED[kind]
+        parts = []
+        for block in _blocks(self._raw_messages(topic), _BLOCK_ROWS):
+            packed = None
+            if all(m == msgtype for m, _, _ in block):
+                packed = header_block([raw for _, _, raw in block], fields, ros1=ros1)
+            if packed is not None:
+                bag_ns = np.array([t for _, t, _ in block], dtype=np.int64)
+                columns = kind.of_block(packed, bag_ns)
+                first = [(msgtype, block[0][1], self._deserialize(block[0][2], msgtype, topic))]
+                if same_columns(kind.of(first), columns.head(1)):
+                    parts.append(columns)
+                    continue
+                log.debug("%s: %s decoded message by message", self.name, topic)
+            messages = ((m, t, self._deserialize(raw, m, topic)) for m, t, raw in block)
+            parts.append(kind.of(messages))
+        return kind.joined(parts) if parts else kind.of(())
 
     def gnss_lever_arm(self, frame_id: str) -> Transform | None:
         """base frame <- GNSS ``frame_id`` (its translation is where the antenna sits in the
@@ -621,8 +672,8 @@ class DriveReader:
         frame_id = imu_frame(self._messages(imu))
         mounting = self.imu_rotation(frame_id)
         self.imu_frame, self.imu_mounting = frame_id, mounting
-        return imu_series(
-            self._messages(imu),
+        return imu_series_of(
+            self._columns(imu, ImuColumns),
             at_ns,
             where=f"{self.name}: IMU topic {imu}",
             mounting_xyzw=None if mounting is None else mounting.rotation_xyzw,
