@@ -154,7 +154,7 @@ class ExtractionConfig(_Frozen):
     merge_end_m: float = 0.5  # III-D: points this close to a cluster's extreme form its end
     merge_end_axis_m: float = 4.0  # III-D: points this close to an end give its local direction
     merge_axis_min_m: float = 1.0  # III-D: a local end direction needs points spread this far
-    dbscan_leaf_size: int = 10  # III-D: ball-tree leaf size, for speed (0.032 s vs 0.037 s at 30)
+    dbscan_leaf_size: int = 16  # III-D: k-d tree leaf size of DBSCAN, speed only (same labels)
     # linking.py (III-D)
     line_score_points: int = 96  # III-D: RANSAC lines are scored on this many points at most
     direction_nearest: int = 5  # III-D: a lone short marking takes this many nearest long ones

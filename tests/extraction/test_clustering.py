@@ -97,3 +97,38 @@ def test_dbscan_on_voxel_representatives_keeps_the_clusters() -> None:
     pairs = {(int(a), int(b)) for a, b in zip(full, thin, strict=True)}
     assert len(pairs) == len(set(full.tolist())) == len(set(thin.tolist()))
     assert len(set(full[:2400].tolist())) == 4
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_dbscan_labels_are_scikit_learns(seed: int) -> None:
+    """Our DBSCAN gives scikit-learn's labels point for point: the core points' clusters,
+    their numbering, noise, and each border point's cluster (the lowest-numbered one it
+    touches), on clouds of dense blobs, sparse chains between them and noise."""
+    from sklearn.cluster import DBSCAN
+
+    from lidar2xodr.extraction.clustering import dbscan
+
+    rng = np.random.default_rng(seed)
+    blobs = [rng.normal(rng.uniform(-5, 5, 3), 0.15, (rng.integers(5, 80), 3)) for _ in range(8)]
+    chain = np.linspace(rng.uniform(-5, 5, 3), rng.uniform(-5, 5, 3), 40)
+    noise = rng.uniform(-6, 6, (60, 3))
+    xyz = rng.permutation(np.concatenate([*blobs, chain, noise]))
+    for eps_m, min_samples in ((0.35, 4), (0.2, 3), (0.5, 10), (0.3, 1)):
+        want = DBSCAN(eps=eps_m, min_samples=min_samples).fit_predict(xyz)
+        got = dbscan(xyz, eps_m=eps_m, min_samples=min_samples)
+        np.testing.assert_array_equal(got, want)
+
+
+def test_a_border_point_between_two_clusters_joins_the_first() -> None:
+    """A point 0.3 m from two clusters, core of neither, goes to the one numbered first (that
+    of the lowest point index), wherever the point itself comes in the order."""
+    from lidar2xodr.extraction.clustering import dbscan
+
+    left = np.array([[-0.4 - 0.05 * k, 0.0, 0.0] for k in range(4)])
+    right = np.array([[0.4 + 0.05 * k, 0.0, 0.0] for k in range(4)])
+    between = np.zeros((1, 3))
+    for xyz in (np.concatenate([left, right, between]), np.concatenate([between, right, left])):
+        labels = dbscan(xyz, eps_m=0.41, min_samples=4)
+        first = labels[0] if xyz[0, 0] != 0 else labels[1]
+        assert labels[np.flatnonzero(xyz[:, 0] == 0)[0]] == first
+        assert sorted(set(labels.tolist())) == [0, 1]

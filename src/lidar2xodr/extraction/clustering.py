@@ -12,9 +12,11 @@ first timestep): the segment is one OSM edge, which does not turn by 90 degrees.
 Speed: the per-cluster work is batched over all clusters (:class:`PointGroups`: points
 sorted by cluster, segment-wise sums with ``np.add.reduceat``, principal axes from one
 stacked ``np.linalg.eigh`` of the 3x3 covariances, quantiles from one sort); a Python loop
-per cluster of small SVDs and percentiles cost more than DBSCAN itself. DBSCAN runs on a
-ball tree: measured 15 ms against 31 ms for sklearn's default k-d tree on the 9 800 marking
-points of the Mid-70 benchmark (50 against 102 ms on the Horizon's 24 000), same labels.
+per cluster of small SVDs and percentiles cost more than DBSCAN itself. DBSCAN
+(:func:`dbscan`) takes its neighbour pairs from one k-d tree query and its clusters from
+the connected components of the core points: the labels of scikit-learn's ``DBSCAN``, at
+half its time (issue 18: 0.25 against 0.57 s on the 34 segments of the 4 km Mid-70
+benchmark, 0.8 against 2.2 s on the Horizon's).
 """
 
 from __future__ import annotations
@@ -25,8 +27,9 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
-from sklearn.cluster import DBSCAN
 
 from lidar2xodr.extraction.markings import voxel_groups
 from lidar2xodr.model import FloatArray, IntArray, Marking
@@ -37,7 +40,6 @@ log = logging.getLogger(__name__)
 _QUANTILES = (0.1, 0.5, 0.9)  # the width is measured as the 10-90 % quantile range ...
 _INNER_SHARE = 0.8  # ... which for a uniform band is 0.8 of its width (a consequence)
 _DEGENERATE = 1e-9  # relative eigenvalue gap below which the axis comes from an SVD
-_DBSCAN_TREE = "ball_tree"  # an algorithm choice (same labels as the k-d tree, faster)
 
 
 @dataclass(frozen=True, slots=True)
@@ -271,7 +273,7 @@ def cluster_markings(
 def dbscan_labels(
     xyz_m: FloatArray, *, eps_m: float, min_samples: int, voxel_m: float, leaf_size: int
 ) -> NDArray[np.int64]:
-    """scikit-learn's DBSCAN label (N,) of every point; -1 for noise.
+    """The DBSCAN label (N,) of every point (:func:`dbscan`); -1 for noise.
 
     With ``voxel_m`` > 0 DBSCAN runs on one representative per occupied voxel (its first
     point) and every point takes its voxel's label. DBSCAN's cost grows with the number of
@@ -279,17 +281,53 @@ def dbscan_labels(
     marking points have 42 neighbours each within 0.35 m. Voxels of 0.08 m (a quarter of
     ``eps_m``) keep 14 400 of them; on the benchmark segments the clusters are the same
     (adjusted Rand index 1.000 Horizon, 0.994 Mid-70, where a few sparse far points turn
-    to noise), at 0.025 instead of 0.057 s. Sparse points are their own voxel: DBSCAN
-    sees them unchanged. ``leaf_size`` of the ball tree: 10 took 0.032 s against 0.037 s
-    for scikit-learn's default 30 (Horizon benchmark).
+    to noise), at less than half the time. Sparse points are their own voxel: DBSCAN
+    sees them unchanged. ``leaf_size``: of the k-d tree (speed only).
     """
-    dbscan = DBSCAN(eps=eps_m, min_samples=min_samples, algorithm=_DBSCAN_TREE, leaf_size=leaf_size)
     if voxel_m <= 0.0:
-        out: NDArray[np.int64] = dbscan.fit_predict(xyz_m).astype(np.int64)
-        return out
+        return dbscan(xyz_m, eps_m=eps_m, min_samples=min_samples, leaf_size=leaf_size)
     voxel, first, _ = voxel_groups(xyz_m, voxel_m)
-    labels: NDArray[np.int64] = dbscan.fit_predict(xyz_m[first]).astype(np.int64)
-    return labels.take(voxel)
+    labels = dbscan(xyz_m[first], eps_m=eps_m, min_samples=min_samples, leaf_size=leaf_size)
+    out: NDArray[np.int64] = labels.take(voxel)
+    return out
+
+
+def dbscan(
+    xyz_m: FloatArray, *, eps_m: float, min_samples: int, leaf_size: int = 16
+) -> NDArray[np.int64]:
+    """DBSCAN (Ester et al., KDD 1996) labels (N,), -1 for noise: exactly those of
+    ``sklearn.cluster.DBSCAN(eps_m, min_samples=min_samples).fit_predict(xyz_m)``.
+
+    A core point has at least ``min_samples`` points (itself included) within ``eps_m``;
+    a cluster is a connected component of the core points under that distance, numbered in
+    the order of its first point; a border point (not core, within ``eps_m`` of a core
+    point) joins the lowest-numbered cluster it touches, as scikit-learn's expansion of
+    the clusters in that order leaves it. Every decision is a function of the point set
+    and its order alone, not of the tree's traversal.
+    """
+    n = xyz_m.shape[0]
+    labels = np.full(n, -1, dtype=np.int64)
+    if n == 0:
+        return labels
+    tree = cKDTree(xyz_m, leafsize=leaf_size, balanced_tree=False)
+    pairs = tree.query_pairs(eps_m, output_type="ndarray")
+    i, j = pairs[:, 0], pairs[:, 1]
+    core = np.bincount(i, minlength=n) + np.bincount(j, minlength=n) + 1 >= min_samples
+    both = core[i] & core[j]
+    graph = csr_matrix((np.ones(int(both.sum()), np.int8), (i[both], j[both])), shape=(n, n))
+    _, component = connected_components(graph, directed=False)
+    cores = np.flatnonzero(core)
+    found, first = np.unique(component[cores], return_index=True)
+    number = np.empty(int(component.max()) + 1, dtype=np.int64)
+    number[found[np.argsort(first)]] = np.arange(found.size)
+    labels[cores] = number[component[cores]]
+    source, target = np.concatenate([i, j]), np.concatenate([j, i])
+    touch = core[source] & ~core[target]
+    lowest = np.full(n, n, dtype=np.int64)
+    np.minimum.at(lowest, target[touch], labels[source[touch]])
+    border = lowest < n
+    labels[border] = lowest[border]
+    return labels
 
 
 def stable_order(keys: IntArray) -> IntArray:

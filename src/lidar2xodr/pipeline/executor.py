@@ -173,7 +173,7 @@ class _Pool:
 def _workers_context(warm: Sequence[str]) -> BaseContext:
     """How a pool starts its workers: forked from a fresh server process that imported
     ``warm`` once ("forkserver": no fork of this process and its threads; the import of
-    the extraction, 1.5 s of CPU with scikit-learn, is not paid again by every worker);
+    the extraction, about 1 s of CPU with scipy, is not paid again by every worker);
     spawned where the platform has no fork."""
     if "forkserver" not in get_all_start_methods():
         return get_context("spawn")
