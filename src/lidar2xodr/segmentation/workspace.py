@@ -33,6 +33,7 @@ Floats in JSON are written with ``repr``, so every value round-trips exactly.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
@@ -525,7 +526,14 @@ def _load_config(at: _Location) -> Config:
         text = at.fs.cat_file(at.file("config.toml")).decode("utf-8")
     except (OSError, UnicodeDecodeError) as err:
         raise ConfigError(f"{at.show('config.toml')}: cannot read config: {err}") from err
-    return loads_config(text, where=at.show("config.toml"))
+    return _config_of(text, at.show("config.toml"))
+
+
+@functools.lru_cache(maxsize=4)
+def _config_of(text: str, where: str) -> Config:
+    """A worker opens the workspace for every segment: its config, resolved (the profile
+    inline, no file behind it) and frozen, is parsed once per text (4 ms each)."""
+    return loads_config(text, where=where)
 
 
 @contextmanager

@@ -142,7 +142,7 @@ def test_the_reader_deserialises_the_blocks_it_cannot_decode(
 ) -> None:
     """Fixes that alternate between two frame ids read as rosbags reads them; so do blocks
     whose decoded first message disagrees with rosbags (here: a layout that is wrong)."""
-    from lidar2xodr.io.bag import reader
+    from lidar2xodr.io.bag import ins
 
     mixed = _bag(tmp_path / "a" / name, ["base_link", "gnss"])
     with DriveReader([mixed]) as r:
@@ -150,7 +150,7 @@ def test_the_reader_deserialises_the_blocks_it_cannot_decode(
         fix = r.selection.fix
         assert fix is not None
         slow = FixColumns.of(r._messages(fix))
-    time_ns, *_ = reader.valid_fixes(slow, where="test")
+    time_ns, *_ = ins.valid_fixes(slow, where="test")
     np.testing.assert_array_equal(fast.time_ns, time_ns)
 
     plain = _bag(tmp_path / "b" / name, ["base_link"])
@@ -158,7 +158,7 @@ def test_the_reader_deserialises_the_blocks_it_cannot_decode(
         right = r.read_trajectory()
     status, service, lat, lon, *rest = NAVSATFIX_FIELDS
     wrong = (status, service, lon, lat, *rest)  # latitude and longitude swapped
-    monkeypatch.setitem(reader._PACKED, FixColumns, (NAVSATFIX, wrong))
+    monkeypatch.setitem(ins._PACKED, FixColumns, (NAVSATFIX, wrong))
     with caplog.at_level(logging.DEBUG, logger="lidar2xodr"), DriveReader([plain]) as r:
         again = r.read_trajectory()
     assert "decoded message by message" in caplog.text

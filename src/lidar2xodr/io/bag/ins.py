@@ -8,19 +8,24 @@ quaternions (x, y, z, w), REP-103.
 
 from __future__ import annotations
 
+import logging
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
 from lidar2xodr.errors import BagError
-from lidar2xodr.io.bag.packed import Block
+from lidar2xodr.io.bag.packed import IMU_FIELDS, NAVSATFIX_FIELDS, Block, Fields, header_block
+from lidar2xodr.io.bag.typestore import IMU, NAVSATFIX
 from lidar2xodr.io.bag.typestore import stamp_ns as _stamp_ns
 from lidar2xodr.model import FloatArray, ImuSamples, IntArray, Trajectory
 
 BASE_FRAME = "base_link"
+
+log = logging.getLogger(__name__)
+_T = TypeVar("_T")
 
 #: (msgtype, bag time ns, message) of one topic, in time order
 Messages = Iterable[tuple[str, int, Any]]
@@ -140,6 +145,47 @@ class FixColumns:
 
 
 _FIX_ARRAYS = ("time_ns", "lla", "variance_m2", "covariance_type", "status")
+
+
+def topic_columns(
+    kind: type[Columns],
+    raw_messages: Iterable[tuple[str, int, bytes]],
+    deserialize: Callable[[bytes, str], Any],
+    *,
+    ros1: bool,
+    where: str,
+) -> Columns:
+    """The columns of a NavSatFix or Imu topic from its (msgtype, bag time ns, serialised
+    bytes), a block of ``_BLOCK_ROWS`` messages at a time: decoded in one piece
+    (:func:`~.packed.header_block`) where the block's first message agrees with rosbags
+    (``deserialize(raw, msgtype)``), else deserialised message by message."""
+    msgtype, fields = _PACKED[kind]
+    parts = []
+    for block in _blocks(raw_messages, _BLOCK_ROWS):
+        packed = None
+        if all(m == msgtype for m, _, _ in block):
+            packed = header_block([raw for _, _, raw in block], fields, ros1=ros1)
+        if packed is not None:
+            columns = kind.of_block(packed, np.array([t for _, t, _ in block], dtype=np.int64))
+            first = [(msgtype, block[0][1], deserialize(block[0][2], msgtype))]
+            if same_columns(kind.of(first), columns.head(1)):
+                parts.append(columns)
+                continue
+            log.debug("%s decoded message by message", where)
+        parts.append(kind.of((m, t, deserialize(raw, m)) for m, t, raw in block))
+    return kind.joined(parts) if parts else kind.of(())
+
+
+def _blocks(items: Iterable[_T], size: int) -> Iterator[list[_T]]:
+    """``items`` in lists of ``size`` (the last one shorter)."""
+    block: list[_T] = []
+    for item in items:
+        block.append(item)
+        if len(block) == size:
+            yield block
+            block = []
+    if block:
+        yield block
 
 
 def same_columns(a: FixColumns | ImuColumns, b: FixColumns | ImuColumns) -> bool:
@@ -506,3 +552,11 @@ def read_inspva(
     orientation = novatel_orientation(table[:, 3], table[:, 4], table[:, 5])
     lat, lon, alt, sigma_m = (table[:, i].copy() for i in (0, 1, 2, 6))
     return time_ns_arr, lat, lon, alt, orientation, sigma_m, frame_id
+
+
+Columns = TypeVar("Columns", FixColumns, ImuColumns)
+#: the message type and the fields after its header of each column set
+_PACKED: dict[type[FixColumns | ImuColumns], tuple[str, Fields]] = {
+    FixColumns: (NAVSATFIX, NAVSATFIX_FIELDS),
+    ImuColumns: (IMU, IMU_FIELDS),
+}

@@ -10,10 +10,11 @@ from __future__ import annotations
 
 import contextlib
 import logging
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from functools import partial
 from pathlib import Path
 from types import TracebackType
-from typing import Any, Self, TypeVar
+from typing import Any, Self
 
 import numpy as np
 from rosbags.highlevel import AnyReader
@@ -21,8 +22,8 @@ from rosbags.highlevel import AnyReader
 from lidar2xodr.errors import BagError
 from lidar2xodr.io.bag.clocks import ClockRange, ClockSpan, edge_stamps, usable_span
 from lidar2xodr.io.bag.ins import (
-    _BLOCK_ROWS,
     BASE_FRAME,
+    Columns,
     FixColumns,
     ImuColumns,
     antenna_to_base,
@@ -31,7 +32,7 @@ from lidar2xodr.io.bag.ins import (
     odometry_trajectory,
     orientation_problem,
     read_inspva,
-    same_columns,
+    topic_columns,
     track_orientation,
     valid_fixes,
 )
@@ -44,7 +45,6 @@ from lidar2xodr.io.bag.lidar import (
     is_custom_msg,
 )
 from lidar2xodr.io.bag.objects import detected_object
-from lidar2xodr.io.bag.packed import IMU_FIELDS, NAVSATFIX_FIELDS, Fields, header_block
 from lidar2xodr.io.bag.storage import (
     MESSAGE_ERRORS,
     ROSBAGS_ERRORS,
@@ -65,8 +65,6 @@ from lidar2xodr.io.bag.topics import (
 from lidar2xodr.io.bag.transforms import base_frame_of, chain, constant_edges, static_edges
 from lidar2xodr.io.bag.typestore import (
     CUSTOM_MSGS,
-    IMU,
-    NAVSATFIX,
     POINTCLOUD2,
     TFMESSAGE,
     stamp_ns,
@@ -85,26 +83,6 @@ from lidar2xodr.model import (
 log = logging.getLogger(__name__)
 
 _NO_LEVER_ARM = "its positions are taken as {}'s (no lever arm)"
-
-_T = TypeVar("_T")
-_Columns = TypeVar("_Columns", FixColumns, ImuColumns)
-#: the message type and the fields after its header of each column set
-_PACKED: dict[type[FixColumns | ImuColumns], tuple[str, Fields]] = {
-    FixColumns: (NAVSATFIX, NAVSATFIX_FIELDS),
-    ImuColumns: (IMU, IMU_FIELDS),
-}
-
-
-def _blocks(items: Iterable[_T], size: int) -> Iterator[list[_T]]:
-    """``items`` in lists of ``size`` (the last one shorter)."""
-    block: list[_T] = []
-    for item in items:
-        block.append(item)
-        if len(block) == size:
-            yield block
-            block = []
-    if block:
-        yield block
 
 
 class DriveReader:
@@ -375,6 +353,14 @@ class DriveReader:
         self, topic: str, start_ns: int | None = None, end_ns: int | None = None
     ) -> Iterator[tuple[str, int, Any]]:
         """(msgtype, bag time ns, message) of ``topic`` in time order; errors as BagError."""
+        for msgtype, time_ns, raw in self._raw_messages(topic, start_ns, end_ns):
+            yield msgtype, time_ns, self._deserialize(raw, msgtype, topic)
+
+    def _raw_messages(
+        self, topic: str, start_ns: int | None = None, end_ns: int | None = None
+    ) -> Iterator[tuple[str, int, bytes]]:
+        """(msgtype, bag time ns, serialised bytes) of ``topic`` in time order; none for a
+        topic the bags do not have (rosbags reads every topic for no connection)."""
         if self._reader is None:
             msg = f"{self.name}: reader is closed"
             raise BagError(msg)
@@ -382,26 +368,6 @@ class DriveReader:
         conns = [c for c in reader.connections if c.topic == topic]
         if not conns:
             return
-        try:
-            for conn, time_ns, raw in reader.messages(
-                connections=conns, start=start_ns, stop=end_ns
-            ):
-                yield conn.msgtype, int(time_ns), self._deserialize(raw, conn.msgtype, topic)
-        except BagError:
-            raise
-        except ROSBAGS_ERRORS as err:
-            msg = f"{self.name}: cannot read {topic}: {err}"
-            raise BagError(msg) from err
-
-    def _raw_messages(
-        self, topic: str, start_ns: int | None = None, end_ns: int | None = None
-    ) -> Iterator[tuple[str, int, bytes]]:
-        """(msgtype, bag time ns, serialised bytes) of ``topic`` in time order."""
-        if self._reader is None:
-            msg = f"{self.name}: reader is closed"
-            raise BagError(msg)
-        reader = self._reader
-        conns = [c for c in reader.connections if c.topic == topic]
         try:
             for conn, time_ns, raw in reader.messages(
                 connections=conns, start=start_ns, stop=end_ns
@@ -613,29 +579,12 @@ class DriveReader:
             time_ns, lat, lon, alt, orientation, sigma_m, frame_id, source, status, accel, outage
         )
 
-    def _columns(self, topic: str, kind: type[_Columns]) -> _Columns:
-        """The columns of a NavSatFix or Imu topic, a block of :data:`~.ins._BLOCK_ROWS`
-        messages at a time: decoded in one piece (:func:`~.packed.header_block`) where the
-        block's first message agrees with rosbags, else deserialised message by message."""
+    def _columns(self, topic: str, kind: type[Columns]) -> Columns:
+        """The NavSatFix or Imu columns of ``topic`` (:func:`~.ins.topic_columns`)."""
         assert self._reader is not None
-        ros1 = not self._reader.is2
-        msgtype, fields = _PACKED[kind]
-        parts = []
-        for block in _blocks(self._raw_messages(topic), _BLOCK_ROWS):
-            packed = None
-            if all(m == msgtype for m, _, _ in block):
-                packed = header_block([raw for _, _, raw in block], fields, ros1=ros1)
-            if packed is not None:
-                bag_ns = np.array([t for _, t, _ in block], dtype=np.int64)
-                columns = kind.of_block(packed, bag_ns)
-                first = [(msgtype, block[0][1], self._deserialize(block[0][2], msgtype, topic))]
-                if same_columns(kind.of(first), columns.head(1)):
-                    parts.append(columns)
-                    continue
-                log.debug("%s: %s decoded message by message", self.name, topic)
-            messages = ((m, t, self._deserialize(raw, m, topic)) for m, t, raw in block)
-            parts.append(kind.of(messages))
-        return kind.joined(parts) if parts else kind.of(())
+        raws, ros1 = self._raw_messages(topic), not self._reader.is2
+        read = partial(self._deserialize, topic=topic)
+        return topic_columns(kind, raws, read, ros1=ros1, where=f"{self.name}: {topic}")
 
     def gnss_lever_arm(self, frame_id: str) -> Transform | None:
         """base frame <- GNSS ``frame_id`` (its translation is where the antenna sits in the
