@@ -23,7 +23,7 @@ leuvenmapmatching is not a project dependency; it lives in its own venv::
 
     python3 -m venv /tmp/lmmvenv
     /tmp/lmmvenv/bin/pip install leuvenmapmatching rtree numpy scipy pyproj shapely osmium \
-        rosbags pydantic lxml click tqdm scikit-learn matplotlib dask distributed
+        rosbags pydantic lxml click tqdm matplotlib dask distributed
     /tmp/lmmvenv/bin/pip install -e . --no-deps
 
 Run: ``/tmp/lmmvenv/bin/python benchmarks/bench_matching.py [--scenarios ramps gentle]``.

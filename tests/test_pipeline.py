@@ -143,6 +143,47 @@ def test_two_bags_share_one_segment_per_edge_in_the_first_bags_sensor_frame(
     assert not list((ws.path / "segments").glob(".*"))
 
 
+def test_every_segment_file_is_on_disk_before_the_manifest_names_it(
+    inputs: tuple[Path, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The segment files are flushed to the disk on a thread beside the stream (issue 18);
+    the manifest is written only once each of them is, and a flush that fails (a disk
+    error) fails the segmentation before the manifest names the segment."""
+    import os
+
+    from lidar2xodr.segmentation import router
+
+    bag, osm = inputs
+    synced: list[str] = []
+    manifests: list[set[str]] = []
+    real_fsync, real_update = router.fsync_file, Workspace.update_manifest
+
+    def fsync(path: Path) -> None:
+        time.sleep(0.02)  # a slow disk: the stream is done long before the last flush
+        real_fsync(path)
+        synced.append(Path(path).name)
+
+    def update(self: Workspace, records: object) -> None:
+        manifests.append(set(synced))
+        real_update(self, records)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(router, "fsync_file", fsync)
+    monkeypatch.setattr(Workspace, "update_manifest", update)
+    ws = segment_drive([bag], osm, tmp_path / "ws", config=load_config(profile="de_motorway"))
+    files = {f"{s}{ext}" for s in ws.segment_ids() for ext in (".npz", ".json")}
+    assert len(manifests) == 1
+    assert files <= manifests[0]
+
+    def broken(path: Path) -> None:
+        raise OSError(28, os.strerror(28), str(path))
+
+    monkeypatch.setattr(router, "fsync_file", broken)
+    manifests.clear()
+    with pytest.raises(OSError, match="No space left"):
+        segment_drive([bag], osm, tmp_path / "other", config=load_config(profile="de_motorway"))
+    assert manifests == []
+
+
 def test_input_errors_name_the_problem(
     inputs: tuple[Path, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

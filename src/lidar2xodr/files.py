@@ -39,11 +39,13 @@ def file_mode() -> int:
 
 
 @contextmanager
-def atomic_open(path: Path) -> Iterator[BinaryIO]:
+def atomic_open(path: Path, *, durable: bool = True) -> Iterator[BinaryIO]:
     """A binary handle whose content replaces ``path`` only when the block succeeds.
 
     An :class:`OSError` of the writing (no permission, disk full, no such folder) names
-    ``path``, not the temporary file (``filename``), whatever the system said.
+    ``path``, not the temporary file (``filename``), whatever the system said. With
+    ``durable`` False the content is not flushed to the disk before the rename: the caller
+    does it (:func:`fsync_file`) before anything names the file.
     """
     path = Path(path)
     try:
@@ -55,13 +57,28 @@ def atomic_open(path: Path) -> Iterator[BinaryIO]:
             yield handle
             handle.flush()
             os.fchmod(handle.fileno(), file_mode())
-            os.fsync(handle.fileno())
+            if durable:
+                os.fsync(handle.fileno())
         Path(tmp).replace(path)
     except BaseException as err:
         Path(tmp).unlink(missing_ok=True)
         if isinstance(err, OSError) and err.filename in (None, tmp):
             raise _naming(err, path) from err
         raise
+
+
+def fsync_file(path: Path) -> None:
+    """Flush a file written with ``atomic_open(durable=False)`` to the disk."""
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError as err:
+        raise _naming(err, path) from err
+    try:
+        os.fsync(fd)
+    except OSError as err:
+        raise _naming(err, path) from err
+    finally:
+        os.close(fd)
 
 
 def _naming(err: OSError, path: Path) -> OSError:

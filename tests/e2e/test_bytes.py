@@ -63,7 +63,6 @@ EXPECTED = {
 RECORDED_WITH = {
     "numpy": "2.4.6",
     "scipy": "1.17.1",
-    "scikit-learn": "1.9.1",
     "shapely": "2.2.0",
     "pyproj": "3.7.2",
     "lxml": "6.2.1",

@@ -135,8 +135,8 @@ def extract(
     border_shift: int = 0,
 ) -> SegmentResult:
     """Paper III-C to III-G for one segment (``border_shift``: see :func:`reconcile`)."""
-    # imported here: the conducting process of a pool never extracts, and the extraction's
-    # DBSCAN (scikit-learn, with scipy.stats) costs it 0.4 s at start (issue 18 item 1)
+    # imported here: the conducting process of a pool never extracts (its imports cost
+    # the conducting process's start, issue 18 item 1)
     from lidar2xodr.extraction import extract_segment
 
     return extract_segment(

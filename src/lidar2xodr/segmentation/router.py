@@ -14,6 +14,7 @@ from __future__ import annotations
 import shutil
 import tempfile
 from collections.abc import Callable, Iterable, Mapping, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -22,6 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from lidar2xodr.config import SegmentationConfig
+from lidar2xodr.files import fsync_file
 from lidar2xodr.model import IntArray, LidarFrame, Pass, PoseSeries, Segment, SegmentData, Transform
 from lidar2xodr.segmentation.reduce import height_mask, lateral_mask
 from lidar2xodr.segmentation.workspace import SegmentRecord, Workspace, read_npz, write_npz
@@ -90,6 +92,10 @@ class SegmentRouter:
         }
         self._segments = {s.id: s for s in segments}
         self._records: list[SegmentRecord] = []
+        # segment files reach the disk on a thread of their own while the stream goes on
+        # (fsync waits for the disk, 0.2-0.3 s of a 4 km build); finish waits for them
+        self._flushing = ThreadPoolExecutor(1, thread_name_prefix="lidar2xodr-fsync")
+        self._flushed: list[Future[None]] = []
         self._spill_dir: Path | None = None
 
     def needs(self, bag: str) -> bool:
@@ -132,6 +138,8 @@ class SegmentRouter:
 
     def finish(self) -> None:
         """Write the manifest (time order) once every segment is on disk."""
+        for flushed in self._flushed:
+            flushed.result()  # an OSError of the disk ends the segmentation here
         order = {s: i for i, s in enumerate(self._segments)}
         self._records.sort(key=lambda r: order[r.id])
         self._store.update_manifest(self._records)
@@ -139,6 +147,7 @@ class SegmentRouter:
     def close(self) -> None:
         """Remove the local temporary folder of a workspace behind a URL (finished or
         not); a local workspace's spill files are its own (a resumed run overwrites them)."""
+        self._flushing.shutdown(wait=True, cancel_futures=True)
         if self._spill_dir is not None and not self._store.is_local:
             shutil.rmtree(self._spill_dir, ignore_errors=True)
             self._spill_dir = None
@@ -178,7 +187,7 @@ class SegmentRouter:
 
     def _spill(self, segment_id: str, buffer: _Buffer) -> None:
         path = self._spill_folder() / f".{segment_id}.part{len(buffer.spilled)}.npz"
-        write_npz(path, _concatenated(buffer))
+        write_npz(path, _concatenated(buffer), durable=False)  # read again in this run only
         buffer.spilled.append(path)
         buffer.xyz, buffer.intensity, buffer.time_ns, buffer.pass_index = [], [], [], []
 
@@ -209,7 +218,8 @@ class SegmentRouter:
             arrays["pass_index"] if several else None,
             pose_pass if several else None,
         )
-        self._store.write_segment_data(data)
+        written = self._store.write_segment_data(data, durable=False)
+        self._flushed += [self._flushing.submit(fsync_file, p) for p in written]
         for path in buffer.spilled:
             path.unlink(missing_ok=True)
         self._records.append(

@@ -302,11 +302,15 @@ class Workspace:
         what = f"{self._at.shown}: no segment {segment_id!r}"
         return segment_from_json(_read_json(self._at, name, what=what))
 
-    def write_segment(self, segment: Segment) -> None:
-        _write_json(self._at, self._segment_file(segment.id, ".json"), segment_to_json(segment))
+    def write_segment(self, segment: Segment, *, durable: bool = True) -> None:
+        name = self._segment_file(segment.id, ".json")
+        _write_json(self._at, name, segment_to_json(segment), durable=durable)
 
-    def write_segment_data(self, data: SegmentData) -> None:
-        """The segment (JSON) and its poses, extrinsic and points (npz)."""
+    def write_segment_data(self, data: SegmentData, *, durable: bool = True) -> tuple[Path, ...]:
+        """The segment (JSON) and its poses, extrinsic and points (npz). With ``durable``
+        False, the local files are not flushed to the disk: they are returned, for the
+        caller to flush (:func:`~lidar2xodr.files.fsync_file`) before the manifest names
+        the segment (none behind a URL, whose store has no such step)."""
         arrays: dict[str, NDArray[Any]] = {
             "pose_time_ns": data.poses.time_ns,
             "pose_position_m": data.poses.position_m,
@@ -323,8 +327,13 @@ class Workspace:
             arrays["pose_pass"] = data.pose_pass
             if data.poses.position_sigma_m is not None:  # weighs the passes (issue 16)
                 arrays["pose_sigma_m"] = data.poses.position_sigma_m
-        _write_npz(self._at, self._segment_file(data.segment.id, ".npz"), arrays)
-        self.write_segment(data.segment)
+        name = self._segment_file(data.segment.id, ".npz")
+        _write_npz(self._at, name, arrays, durable=durable)
+        self.write_segment(data.segment, durable=durable)
+        if durable or self._at.local is None:
+            return ()
+        json_name = self._segment_file(data.segment.id, ".json")
+        return Path(self._at.file(name)), Path(self._at.file(json_name))
 
     def read_segment_data(self, segment_id: str) -> SegmentData:
         segment = self.read_segment(segment_id)
@@ -502,13 +511,13 @@ class Workspace:
 
 
 # --------------------------------------------------------------------------- serialisation
-def _write_text(at: _Location, name: str, text: str) -> None:
-    with _atomic_open_at(at, name) as handle:
+def _write_text(at: _Location, name: str, text: str, *, durable: bool = True) -> None:
+    with _atomic_open_at(at, name, durable=durable) as handle:
         handle.write(text.encode("utf-8"))
 
 
-def _write_json(at: _Location, name: str, data: Any) -> None:
-    _write_text(at, name, json.dumps(data, indent=1) + "\n")
+def _write_json(at: _Location, name: str, data: Any, *, durable: bool = True) -> None:
+    _write_text(at, name, json.dumps(data, indent=1) + "\n", durable=durable)
 
 
 def _read_json(at: _Location, name: str, *, what: str) -> Any:
@@ -537,11 +546,11 @@ def _config_of(text: str, where: str) -> Config:
 
 
 @contextmanager
-def _atomic_open_at(at: _Location, name: str) -> Iterator[IO[bytes]]:
+def _atomic_open_at(at: _Location, name: str, *, durable: bool = True) -> Iterator[IO[bytes]]:
     """:func:`atomic_open` for a workspace file; on a non-local filesystem the content is
     buffered, written to a temporary key next to the file and moved over it (``fs.mv``)."""
     if at.local is not None:
-        with atomic_open(Path(at.file(name))) as handle:
+        with atomic_open(Path(at.file(name)), durable=durable) as handle:
             yield handle
         return
     path = at.file(name)
@@ -569,8 +578,10 @@ def _remove_path(at: _Location, path: str, *, recursive: bool = False) -> None:
         at.fs.rm(path, recursive=recursive)
 
 
-def _write_npz(at: _Location, name: str, arrays: Mapping[str, NDArray[Any]]) -> None:
-    with _atomic_open_at(at, name) as handle:
+def _write_npz(
+    at: _Location, name: str, arrays: Mapping[str, NDArray[Any]], *, durable: bool = True
+) -> None:
+    with _atomic_open_at(at, name, durable=durable) as handle:
         _write_npz_to(handle, arrays)
 
 
@@ -582,9 +593,10 @@ def _read_npz(at: _Location, name: str) -> dict[str, NDArray[Any]]:
         raise WorkspaceError(f"{at.show(name)}: missing") from err
 
 
-def write_npz(path: Path, arrays: Mapping[str, NDArray[Any]]) -> None:
-    """An uncompressed npz with a fixed timestamp (equal data -> equal bytes), atomic."""
-    with atomic_open(path) as handle:
+def write_npz(path: Path, arrays: Mapping[str, NDArray[Any]], *, durable: bool = True) -> None:
+    """An uncompressed npz with a fixed timestamp (equal data -> equal bytes), atomic
+    (``durable``: see :func:`~lidar2xodr.files.atomic_open`)."""
+    with atomic_open(path, durable=durable) as handle:
         _write_npz_to(handle, arrays)
 
 
