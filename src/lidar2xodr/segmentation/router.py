@@ -165,12 +165,13 @@ class SegmentRouter:
                 lateral_margin_m=self._params.lateral_margin_m,
             )
             buffer = self._buffers[window.segment.id]
-            xyz = frame.xyz_sensor_m[keep]
+            kept = np.flatnonzero(keep)  # indices, not the mask: 2-3x faster to take rows
+            xyz = frame.xyz_sensor_m[kept]
             if buffer.extrinsic is not extrinsic:
                 xyz = to_sensor(xyz, extrinsic, buffer.extrinsic)
             buffer.xyz.append(xyz)
-            buffer.intensity.append(frame.intensity[keep])
-            buffer.time_ns.append(frame.time_ns[keep])
+            buffer.intensity.append(frame.intensity[kept])
+            buffer.time_ns.append(frame.time_ns[kept])
             index = window.segment.passes.index(window.one_pass)
             buffer.pass_index.append(np.full(buffer.time_ns[-1].shape, index, dtype=np.int64))
             buffer.frames += 1

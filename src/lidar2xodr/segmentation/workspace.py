@@ -605,7 +605,19 @@ def _write_npz_to(handle: IO[bytes], arrays: Mapping[str, NDArray[Any]]) -> None
         for name, array in arrays.items():
             info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_TIME)
             with archive.open(info, "w", force_zip64=True) as member:
-                np.lib.format.write_array(member, np.ascontiguousarray(array), allow_pickle=False)
+                _write_npy(member, np.ascontiguousarray(array))
+
+
+def _write_npy(handle: IO[bytes], array: NDArray[Any]) -> None:
+    """The bytes of ``np.lib.format.write_array`` (format 1.0, no pickles), the data
+    written from the array's own buffer: numpy copies it into bytes first when the
+    target is not a real file (a zip member), 0.2 s of the 600 MB a 4 km Horizon drive
+    writes (issue 18)."""
+    if array.dtype.hasobject:
+        raise ValueError("Object arrays cannot be saved (no pickles in a workspace)")
+    header = np.lib.format.header_data_from_array_1_0(array)
+    np.lib.format.write_array_header_1_0(handle, header)
+    handle.write(array.reshape(-1).view(np.uint8).data)
 
 
 def read_npz(path: Path) -> dict[str, NDArray[Any]]:

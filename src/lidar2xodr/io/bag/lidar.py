@@ -157,8 +157,18 @@ def _point_times_ns(
 
 def noise_mask(tags: NDArray[np.uint8], noise: NoiseLevel) -> NDArray[np.bool_]:
     """True where the Livox ``tag`` marks noise of confidence ``noise`` or more."""
+    return _NOISE_TABLES[noise][tags]
+
+
+def _noise_table(noise: str) -> NDArray[np.bool_]:
+    """Whether each of the 256 tag values is noise of confidence ``noise`` or more (one
+    lookup per point instead of four comparisons)."""
+    tags = np.arange(256, dtype=np.uint8)
     spatial, by_intensity = NOISE_LEVELS[noise]
     return np.isin(tags & 3, spatial) | np.isin((tags >> 2) & 3, by_intensity)
+
+
+_NOISE_TABLES = {level: _noise_table(level) for level in NOISE_LEVELS}
 
 
 def _keep_valid(
