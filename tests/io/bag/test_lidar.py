@@ -248,3 +248,24 @@ def test_pointcloud2_without_time_gets_times_from_point_order(
         assert not b.has_point_time
         np.testing.assert_array_equal(b.xyz_sensor_m, a.xyz_sensor_m)
         np.testing.assert_array_equal(b.time_ns, a.stamp_ns + np.arange(n) * PERIOD_NS // n)
+
+
+def test_non_finite_and_noise_points_are_counted_apart() -> None:
+    """A non-finite point counts as non-finite whatever its tag; noise counts only finite
+    points (the all-finite frame takes a shortcut that must give the same)."""
+    from lidar2xodr.io.bag.lidar import _keep_valid
+
+    xyz = np.arange(18, dtype=np.float32).reshape(6, 3)
+    intensity = np.ones(6, np.float32)
+    time_ns = np.arange(6, dtype=np.int64)
+    tags = np.array([0, 1, 0, 1, 0, 0], np.uint8)  # 1: spatial noise, high confidence
+    clean = _keep_valid(xyz, intensity, time_ns, tags, "high", has_point_time=True)
+    assert (clean.dropped_nonfinite, clean.dropped_noise) == (0, 2)
+    np.testing.assert_array_equal(clean.time_ns, [0, 2, 4, 5])
+    xyz[1, 2], intensity[4] = np.nan, np.inf
+    points = _keep_valid(xyz, intensity, time_ns, tags, "high", has_point_time=True)
+    assert (points.dropped_nonfinite, points.dropped_noise) == (2, 1)
+    np.testing.assert_array_equal(points.time_ns, [0, 2, 5])
+    off = _keep_valid(xyz, intensity, time_ns, tags, "off", has_point_time=True)
+    assert (off.dropped_nonfinite, off.dropped_noise) == (2, 0)
+    np.testing.assert_array_equal(off.time_ns, [0, 2, 3, 5])

@@ -180,15 +180,18 @@ def _keep_valid(
     *,
     has_point_time: bool,
 ) -> Points:
-    finite = np.isfinite(xyz).all(axis=1) & np.isfinite(intensity)
-    dropped = int(finite.size - np.count_nonzero(finite))
-    keep = finite
+    keep = None  # the usual frame, all finite: one flat pass instead of a mask per row
+    if not (np.isfinite(xyz).all() and np.isfinite(intensity).all()):
+        keep = np.isfinite(xyz).all(axis=1) & np.isfinite(intensity)
+    dropped = 0 if keep is None else int(keep.size - np.count_nonzero(keep))
     dropped_noise = 0
     if tags is not None and noise != "off":
-        noisy = noise_mask(tags, noise) & finite
+        noisy = noise_mask(tags, noise)
+        if keep is not None:
+            noisy &= keep
         dropped_noise = int(np.count_nonzero(noisy))
-        keep = finite & ~noisy
-    if dropped or dropped_noise:
+        keep = ~noisy if keep is None else keep & ~noisy
+    if keep is not None and (dropped or dropped_noise):
         return Points(
             xyz[keep], intensity[keep], time_ns[keep], has_point_time, dropped, dropped_noise
         )
