@@ -172,8 +172,9 @@ class SegmentRouter:
             buffer.xyz.append(xyz)
             buffer.intensity.append(frame.intensity[kept])
             buffer.time_ns.append(frame.time_ns[kept])
-            index = window.segment.passes.index(window.one_pass)
-            buffer.pass_index.append(np.full(buffer.time_ns[-1].shape, index, dtype=np.int64))
+            if len(window.segment.passes) > 1:  # one pass (most segments): no index needed
+                index = window.segment.passes.index(window.one_pass)
+                buffer.pass_index.append(np.full(kept.shape, index, dtype=np.int64))
             buffer.frames += 1
 
     def _close(self, window: _Window) -> None:
