@@ -44,7 +44,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy import sparse
-from scipy.ndimage import gaussian_filter1d
 from scipy.sparse.linalg import spsolve
 
 from lidar2xodr.geo import interpolate_poses
@@ -204,6 +203,8 @@ def lateral_shift(
     profiles (histograms of ``u``, smoothed) over the stretch seen by both: every line
     along the road is a peak, and scattered bright points (worn paint, verges) are a floor
     that does not move the peak."""
+    from scipy.ndimage import gaussian_filter1d  # here: the option is off by default (55 ms)
+
     (ua, va), (ub, vb) = a, b
     if ua.size == 0 or ub.size == 0:
         return None
