@@ -220,11 +220,15 @@ def _derivative(c: Sequence[float]) -> tuple[float, ...]:
 
 
 def _polyval(c: Sequence[float], x: FloatArray) -> FloatArray:
-    """Horner for ascending coefficients."""
-    out = np.zeros_like(np.asarray(x, dtype=np.float64))
-    for coef in reversed(c):
+    """Horner for ascending coefficients (from the highest one on: the same floats as
+    starting from zero, one pass less; the export evaluates a few hundred thousand)."""
+    x = np.asarray(x, dtype=np.float64)
+    if len(c) < 2:
+        return np.full_like(x, c[0] if c else 0.0)
+    out = c[-1] * x + c[-2]
+    for coef in reversed(c[:-2]):
         out = out * x + coef
-    return out
+    return np.asarray(out)
 
 
 # --------------------------------------------------------------------------- profiles, lanes
