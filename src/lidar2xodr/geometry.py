@@ -16,6 +16,7 @@ Conventions (ASAM OpenDRIVE 1.7, chapters 7-9):
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -114,8 +115,7 @@ def paramPoly3_arc_length(u: Coeffs4, v: Coeffs4, p_end: float) -> float:  # noq
 
     Composite 10-point Gauss-Legendre on 64 panels: exact to ~1e-12 for road-like curves.
     """
-    edges = np.linspace(0.0, p_end, _CUBIC_PANELS + 1)
-    return float(_cubic_arc_between(u, v, edges[:-1], edges[1:]).sum())
+    return _arc_table(tuple(u), tuple(v), float(p_end))[4]
 
 
 def _to_map(
@@ -190,9 +190,7 @@ def _p_at_arc_length(u: Coeffs4, v: Coeffs4, length: float) -> float:
 
 def _invert_arc_length(u: Coeffs4, v: Coeffs4, p_end: float, target: FloatArray) -> FloatArray:
     """p with arc length ``target`` from p = 0: table lookup, then Newton on each sample."""
-    edges = np.linspace(0.0, p_end, _CUBIC_PANELS + 1)
-    table = np.concatenate([[0.0], np.cumsum(_cubic_arc_between(u, v, edges[:-1], edges[1:]))])
-    speed0, speed1 = _speed(u, v, np.array([0.0, p_end]))
+    edges, table, speed0, speed1, _ = _arc_table(tuple(u), tuple(v), float(p_end))
     p = np.interp(target, table, edges)
     p = np.where(target < 0, target / speed0, p)
     p = np.where(target > table[-1], p_end + (target - table[-1]) / speed1, p)
@@ -203,7 +201,24 @@ def _invert_arc_length(u: Coeffs4, v: Coeffs4, p_end: float, target: FloatArray)
     return np.asarray(p, dtype=np.float64)
 
 
-def _cubic_arc_between(u: Coeffs4, v: Coeffs4, a: FloatArray, b: FloatArray) -> FloatArray:
+@functools.lru_cache(maxsize=1 << 14)
+def _arc_table(
+    u: tuple[float, ...], v: tuple[float, ...], p_end: float
+) -> tuple[FloatArray, FloatArray, float, float, float]:
+    """The panels' edges in p, the arc length at each edge, the speed at both ends and the
+    whole arc length (the panels summed) of a cubic: the same for every sampling of the
+    curve, which the export repeats tens of times per geometry (read-only arrays)."""
+    edges = np.linspace(0.0, p_end, _CUBIC_PANELS + 1)
+    panels = _cubic_arc_between(u, v, edges[:-1], edges[1:])
+    table = np.concatenate([[0.0], np.cumsum(panels)])
+    speed0, speed1 = _speed(u, v, np.array([0.0, p_end]))
+    edges.flags.writeable = table.flags.writeable = False
+    return edges, table, float(speed0), float(speed1), float(panels.sum())
+
+
+def _cubic_arc_between(
+    u: Sequence[float], v: Sequence[float], a: FloatArray, b: FloatArray
+) -> FloatArray:
     """Arc length of the cubic between p = a and p = b, per element (10-point Gauss)."""
     a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
     mid, half = (a + b) / 2, (b - a) / 2
@@ -211,7 +226,7 @@ def _cubic_arc_between(u: Coeffs4, v: Coeffs4, a: FloatArray, b: FloatArray) -> 
     return np.asarray((_speed(u, v, nodes) * _GL_WEIGHTS).sum(axis=-1) * half)
 
 
-def _speed(u: Coeffs4, v: Coeffs4, p: FloatArray) -> FloatArray:
+def _speed(u: Sequence[float], v: Sequence[float], p: FloatArray) -> FloatArray:
     return np.asarray(np.hypot(_polyval(_derivative(u), p), _polyval(_derivative(v), p)))
 
 
