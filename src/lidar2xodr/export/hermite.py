@@ -171,17 +171,19 @@ def hermite_eval(spline: Spline, q: FloatArray, derivative: int = 0) -> FloatArr
     h, t = h1[:, None], t1[:, None]
     p0, p1 = spline.values[k], spline.values[k + 1]
     m0, m1 = spline.slopes[k] * h, spline.slopes[k + 1] * h
+    t2 = t**2  # once: each power is the same array every term used to compute again
     if derivative == 0:
+        t3 = t**3
         return np.asarray(
-            (2 * t**3 - 3 * t**2 + 1) * p0
-            + (t**3 - 2 * t**2 + t) * m0
-            + (-2 * t**3 + 3 * t**2) * p1
-            + (t**3 - t**2) * m1
+            (2 * t3 - 3 * t2 + 1) * p0
+            + (t3 - 2 * t2 + t) * m0
+            + (-2 * t3 + 3 * t2) * p1
+            + (t3 - t2) * m1
         )
     return (
         np.asarray(
-            ((6 * t**2 - 6 * t) * p0 + (3 * t**2 - 4 * t + 1) * m0)
-            + ((-6 * t**2 + 6 * t) * p1 + (3 * t**2 - 2 * t) * m1)
+            ((6 * t2 - 6 * t) * p0 + (3 * t2 - 4 * t + 1) * m0)
+            + ((-6 * t2 + 6 * t) * p1 + (3 * t2 - 2 * t) * m1)
         )
         / h
     )
