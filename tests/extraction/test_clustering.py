@@ -115,7 +115,7 @@ def test_dbscan_labels_are_scikit_learns(seed: int) -> None:
     xyz = rng.permutation(np.concatenate([*blobs, chain, noise]))
     for eps_m, min_samples in ((0.35, 4), (0.2, 3), (0.5, 10), (0.3, 1)):
         want = DBSCAN(eps=eps_m, min_samples=min_samples).fit_predict(xyz)
-        got = dbscan(xyz, eps_m=eps_m, min_samples=min_samples)
+        got = dbscan(xyz, eps_m=eps_m, min_samples=min_samples, leaf_size=PARAMS.dbscan_leaf_size)
         np.testing.assert_array_equal(got, want)
 
 
@@ -128,7 +128,7 @@ def test_a_border_point_between_two_clusters_joins_the_first() -> None:
     right = np.array([[0.4 + 0.05 * k, 0.0, 0.0] for k in range(4)])
     between = np.zeros((1, 3))
     for xyz in (np.concatenate([left, right, between]), np.concatenate([between, right, left])):
-        labels = dbscan(xyz, eps_m=0.41, min_samples=4)
+        labels = dbscan(xyz, eps_m=0.41, min_samples=4, leaf_size=PARAMS.dbscan_leaf_size)
         first = labels[0] if xyz[0, 0] != 0 else labels[1]
         assert labels[np.flatnonzero(xyz[:, 0] == 0)[0]] == first
         assert sorted(set(labels.tolist())) == [0, 1]

@@ -293,7 +293,7 @@ def dbscan_labels(
 
 
 def dbscan(
-    xyz_m: FloatArray, *, eps_m: float, min_samples: int, leaf_size: int = 16
+    xyz_m: FloatArray, *, eps_m: float, min_samples: int, leaf_size: int
 ) -> NDArray[np.int64]:
     """DBSCAN (Ester et al., KDD 1996) labels (N,), -1 for noise: exactly those of
     ``sklearn.cluster.DBSCAN(eps_m, min_samples=min_samples).fit_predict(xyz_m)``.

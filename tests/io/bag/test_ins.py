@@ -186,7 +186,7 @@ def _fix_message(stamp_ns: int, lat: float, status: int) -> object:
 def test_fixes_over_several_blocks_come_out_sorted_and_whole() -> None:
     """The rows are gathered in blocks (issue 18: a drive's rows as Python objects made the
     peak of reading grow with the drive); across blocks nothing is lost or reordered wrong."""
-    from lidar2xodr.io.bag.ins import _BLOCK_ROWS, Rows, read_fixes
+    from lidar2xodr.io.bag.ins import _BLOCK_ROWS, FixColumns, Rows, valid_fixes
 
     rng = np.random.default_rng(0)
     n = 2 * _BLOCK_ROWS + 17
@@ -197,7 +197,8 @@ def test_fixes_over_several_blocks_come_out_sorted_and_whole() -> None:
         ("m", 0, _fix_message(int(t), float(la), int(s)))
         for t, la, s in zip(stamps, lats, status, strict=True)
     ]
-    time_ns, lat, _, _, sigma, frame, got_status = read_fixes(messages, where="test")
+    fixes = valid_fixes(FixColumns.of(messages), where="test")
+    time_ns, lat, _, _, sigma, frame, got_status = fixes
     valid = status >= 0
     order = np.argsort(stamps[valid], kind="stable")
     np.testing.assert_array_equal(time_ns, stamps[valid][order])

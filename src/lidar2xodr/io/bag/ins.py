@@ -198,13 +198,6 @@ def same_columns(a: FixColumns | ImuColumns, b: FixColumns | ImuColumns) -> bool
     return True
 
 
-def read_fixes(
-    messages: Messages, *, where: str
-) -> tuple[IntArray, FloatArray, FloatArray, FloatArray, FloatArray, str, IntArray]:
-    """:func:`valid_fixes` of deserialised NavSatFix ``messages``."""
-    return valid_fixes(FixColumns.of(messages), where=where)
-
-
 def valid_fixes(
     columns: FixColumns, *, where: str
 ) -> tuple[IntArray, FloatArray, FloatArray, FloatArray, FloatArray, str, IntArray]:
@@ -260,38 +253,11 @@ def orientation_problem(messages: Messages, *, sample: int = 20) -> str | None:
     return "no orientation (zero or non-finite quaternion)"
 
 
-def imu_orientation(messages: Messages, at_ns: IntArray, *, where: str) -> FloatArray:
-    """IMU orientation slerped to ``at_ns`` (held at the ends), (N, 4) xyzw; messages
-    without orientation (see :func:`orientation_problem`) are skipped."""
-    return imu_samples(messages, at_ns, where=where)[0]
-
-
 def imu_frame(messages: Messages) -> str:
     """``header.frame_id`` of the first Imu message ("" for none)."""
     for _, _, msg in messages:
         return str(msg.header.frame_id).lstrip("/")
     return ""
-
-
-def imu_samples(
-    messages: Messages,
-    at_ns: IntArray,
-    *,
-    where: str,
-    mounting_xyzw: FloatArray | None = None,
-) -> tuple[FloatArray, FloatArray]:
-    """Base frame orientation slerped to ``at_ns`` (held at the ends), (N, 4) xyzw, and
-    linear acceleration (specific force, gravity included, m/s², base frame) interpolated
-    linearly, (N, 3); messages without orientation (see :func:`orientation_problem`) are
-    skipped.
-
-    ``mounting_xyzw``: R(base <- imu), the IMU's axes in the base frame (issue 15: an IMU
-    turned or upside down in ``/tf_static``). The message gives R(enu <- imu), so the base
-    frame's orientation is R(enu <- imu) R(base <- imu)^-1 and its acceleration
-    R(base <- imu) a_imu (the lever arm's centripetal term is neglected).
-    """
-    orientation, accel, _ = imu_series(messages, at_ns, where=where, mounting_xyzw=mounting_xyzw)
-    return orientation, accel
 
 
 @dataclass(frozen=True, slots=True)
@@ -348,24 +314,6 @@ _IMU_ARRAYS = ("time_ns", "orientation_xyzw", "orientation_variance", "accel_mps
 
 
 def imu_series(
-    messages: Messages,
-    at_ns: IntArray,
-    *,
-    where: str,
-    mounting_xyzw: FloatArray | None = None,
-    outage_gap_s: float | None = None,
-) -> tuple[FloatArray, FloatArray, ImuSamples | None]:
-    """:func:`imu_series_of` deserialised Imu ``messages``."""
-    return imu_series_of(
-        ImuColumns.of(messages),
-        at_ns,
-        where=where,
-        mounting_xyzw=mounting_xyzw,
-        outage_gap_s=outage_gap_s,
-    )
-
-
-def imu_series_of(
     columns: ImuColumns,
     at_ns: IntArray,
     *,
@@ -373,10 +321,18 @@ def imu_series_of(
     mounting_xyzw: FloatArray | None = None,
     outage_gap_s: float | None = None,
 ) -> tuple[FloatArray, FloatArray, ImuSamples | None]:
-    """:func:`imu_samples` at ``at_ns`` (the fix times) and, with ``outage_gap_s``, the
-    samples at their own times strictly inside every gap between consecutive ``at_ns``
-    longer than that (issue 17: a GNSS outage, where the fix times hold no sample); None
-    without such a gap."""
+    """Base frame orientation slerped to ``at_ns`` (the fix times; held at the ends), (N, 4)
+    xyzw, and linear acceleration (specific force, gravity included, m/s², base frame)
+    interpolated linearly, (N, 3), from the rows of ``columns`` that carry an orientation
+    (see :func:`orientation_problem`); with ``outage_gap_s``, also the samples at their own
+    times strictly inside every gap between consecutive ``at_ns`` longer than that (issue
+    17: a GNSS outage, where the fix times hold no sample); None without such a gap.
+
+    ``mounting_xyzw``: R(base <- imu), the IMU's axes in the base frame (issue 15: an IMU
+    turned or upside down in ``/tf_static``). The message gives R(enu <- imu), so the base
+    frame's orientation is R(enu <- imu) R(base <- imu)^-1 and its acceleration
+    R(base <- imu) a_imu (the lever arm's centripetal term is neglected).
+    """
     from scipy.spatial.transform import Rotation, Slerp
 
     rows = columns.with_orientation()

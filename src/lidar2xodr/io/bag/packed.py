@@ -60,7 +60,7 @@ def header_block(raws: Sequence[bytes], fields: Fields, *, ros1: bool) -> Block 
     if not raws:
         return None
     size = len(raws[0])
-    if size < 16 or any(len(r) != size for r in raws):
+    if size < 16 or any(len(r) != size for r in raws):  # 16: up to the frame id's length
         return None
     joined = b"".join(raws)
     rows = np.frombuffer(joined, dtype=np.uint8).reshape(len(raws), size)

@@ -28,7 +28,7 @@ from lidar2xodr.io.bag.ins import (
     ImuColumns,
     antenna_to_base,
     imu_frame,
-    imu_series_of,
+    imu_series,
     odometry_trajectory,
     orientation_problem,
     read_inspva,
@@ -621,7 +621,7 @@ class DriveReader:
         frame_id = imu_frame(self._messages(imu))
         mounting = self.imu_rotation(frame_id)
         self.imu_frame, self.imu_mounting = frame_id, mounting
-        return imu_series_of(
+        return imu_series(
             self._columns(imu, ImuColumns),
             at_ns,
             where=f"{self.name}: IMU topic {imu}",
