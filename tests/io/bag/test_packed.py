@@ -150,8 +150,11 @@ def test_the_reader_deserialises_the_blocks_it_cannot_decode(
         fix = r.selection.fix
         assert fix is not None
         slow = FixColumns.of(r._messages(fix))
-    time_ns, *_ = ins.valid_fixes(slow, where="test")
+    time_ns, lat, lon, _, _, frame, _ = ins.valid_fixes(slow, where="test")
     np.testing.assert_array_equal(fast.time_ns, time_ns)
+    np.testing.assert_array_equal(fast.lat_deg, lat)  # a misread layout moves the fields
+    np.testing.assert_array_equal(fast.lon_deg, lon)
+    assert fast.frame_id == frame == "base_link"  # the last of the 41 fixes names it
 
     plain = _bag(tmp_path / "b" / name, ["base_link"])
     with DriveReader([plain]) as r:
