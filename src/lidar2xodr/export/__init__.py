@@ -62,16 +62,19 @@ from lidar2xodr.export.profile import (
     compact_cubics,
     fit_profile,
     profile_knots,
-    project_to_plan,
 )
 from lidar2xodr.export.ramps import RampFitSettings
 from lidar2xodr.export.roads import (
+    BorderOffsets,
     ChainLayout,
+    ProjectedBorders,
     TaperSettings,
+    border_offsets,
     chain_layout,
     lane_count,
     lane_sections_for,
     link_lane_ends,
+    project_borders,
 )
 from lidar2xodr.export.stitch import Chain, stitch_segments
 from lidar2xodr.geo import LocalFrame
@@ -333,13 +336,14 @@ def _export_chain(
     elevation = compact_cubics(
         fit_profile(plan.point_s_m, points[:, 2], knots_s_m=knots, pull_scale=pull)
     )
-    superelevation = _superelevation(
-        chain, plan, elevation, knots, step_m=params.projection_step_m, pull_scale=pull
-    )
+    projected = project_borders(chain, plan, step_m=params.projection_step_m)
+    superelevation = _superelevation(chain, projected, elevation, knots, pull_scale=pull)
+    borders = border_offsets(chain, projected, piece_s)
     layout = chain_layout(
         chain,
         plan,
         piece_s,
+        borders,
         profile=profile,
         taper=TaperSettings(
             length_m=params.taper_length_m,
@@ -355,7 +359,7 @@ def _export_chain(
     )
     spans = _spans(cuts, junction_starts, cut_s, bounds)
     aux = clear_of_fades(
-        layout, _aux_lanes(chain, plan, piece_s, spans, params=params, profile=profile)
+        layout, _aux_lanes(chain, plan, piece_s, spans, borders, params=params, profile=profile)
     )
     layout = with_aux_lanes(
         layout,
@@ -447,13 +451,15 @@ def _aux_lanes(
     plan: PlanFit,
     piece_s: FloatArray,
     spans: list[_Span],
+    borders: BorderOffsets,
     *,
     params: ExportConfig,
     profile: Profile,
 ) -> list[AuxLane]:
     """The deceleration lane before each exit, the acceleration lane after each entry, where
     the stripes show one, else as the profile expects (:mod:`.aux_lanes`): it ends where the
-    junction's main connecting road starts (an exit), or starts where it ends (an entry)."""
+    junction's main connecting road starts (an exit), or starts where it ends (an entry).
+    ``borders``: the chain's measured border points (:func:`.roads.border_offsets`)."""
     settings = AuxLaneSettings(
         params.aux_lane_search_m,
         params.aux_lane_min_width_m,
@@ -475,6 +481,7 @@ def _aux_lanes(
             chain,
             plan,
             piece_s,
+            borders,
             kind=span.site.kind,
             junction_s_m=span.start_m if exit_ else span.end_m,
             lanes=lane_count(piece),
@@ -506,32 +513,33 @@ def _aux_lanes(
 
 def _superelevation(
     chain: Chain,
-    plan: PlanFit,
+    projected: ProjectedBorders,
     elevation: tuple[Cubic, ...],
     knots: FloatArray,
     *,
-    step_m: float,
     pull_scale: float,
 ) -> tuple[Cubic, ...]:
     """Roll angle per segment from the lane borders' heights across the road (paper III-H).
 
-    Each border point at (s, t) with height z gives t * tan(phi(s)) = z - elevation(s)
-    (geometry.road_xyz: positive phi lifts the left side); least squares for tan(phi),
-    stored as phi (roads are flat enough that tan(phi) = phi to 1e-5 rad). ``step_m``: of
-    :func:`.profile.project_to_plan`; ``pull_scale``: of :func:`.profile.fit_profile`.
+    Each border point at (s, t) (``projected``: :func:`.roads.project_borders`) with height
+    z gives t * tan(phi(s)) = z - elevation(s) (geometry.road_xyz: positive phi lifts the
+    left side); least squares for tan(phi), stored as phi (roads are flat enough that
+    tan(phi) = phi to 1e-5 rad). ``pull_scale``: of :func:`.profile.fit_profile`.
     """
-    pts = [
-        np.asarray(b, dtype=np.float64)
-        for piece in chain.pieces
-        if piece.result is not None
-        for b in piece.result.borders_m.values()
-        if len(b)
-    ]
-    if not pts:
+    if not projected:
         return ()
-    border = np.vstack(pts)
-    s, t = project_to_plan(plan.geometries, plan.length_m, border, step_m=step_m)
-    dz = border[:, 2] - eval_cubics(elevation, s)
+    z = np.concatenate(  # the order of project_borders
+        [
+            np.asarray(b, dtype=np.float64)[:, 2]
+            for piece in chain.pieces
+            if piece.result is not None
+            for b in piece.result.borders_m.values()
+            if len(b)
+        ]
+    )
+    s = np.concatenate([s for s, _ in projected.values()])
+    t = np.concatenate([t for _, t in projected.values()])
+    dz = z - eval_cubics(elevation, s)
     keep = np.abs(t) > 0.5
     if keep.sum() < 4:
         return ()

@@ -38,10 +38,10 @@ import numpy as np
 from lidar2xodr.export.fit import PlanFit
 from lidar2xodr.export.profile import shift_cubic
 from lidar2xodr.export.roads import (
+    BorderOffsets,
     ChainLayout,
     ChainSection,
     LaneSpec,
-    border_offsets,
     fade_share,
     outside_offsets,
 )
@@ -102,6 +102,7 @@ def find_aux_lane(
     chain: Chain,
     plan: PlanFit,
     piece_s_m: FloatArray,
+    borders: BorderOffsets,
     *,
     kind: Literal["exit", "entry"],
     junction_s_m: float,
@@ -110,13 +111,13 @@ def find_aux_lane(
     step_m: float,
 ) -> AuxLane | None:
     """The auxiliary lane that ends at ``junction_s_m`` (an exit) or starts there (an entry),
-    right of lane ``lanes``, where the stripes show one (module docstring)."""
+    right of lane ``lanes``, where the stripes show one (module docstring); ``borders``:
+    the chain's measured border points (:func:`.roads.border_offsets`)."""
     lo, hi = (
         (junction_s_m - settings.search_m, junction_s_m)
         if kind == "exit"
         else (junction_s_m, junction_s_m + settings.search_m)
     )
-    borders = border_offsets(chain, plan, piece_s_m, step_m=step_m)
     s, d = outside_offsets(
         chain, plan, piece_s_m, borders, lanes=lanes, window=(lo, hi), step_m=step_m
     )

@@ -68,6 +68,7 @@ def chain_layout(
     chain: Chain,
     plan: PlanFit,
     piece_s_m: FloatArray,
+    borders: BorderOffsets,
     *,
     profile: Profile,
     taper: TaperSettings,
@@ -76,11 +77,11 @@ def chain_layout(
     pull_scale: float,
 ) -> ChainLayout:
     """Lane sections of a chain over chain s (paper III-H). ``piece_s_m``: (P+1,) piece
-    boundaries. ``taper``: where a lane count change fades (module docstring);
-    ``projection_step_m``: of :func:`.profile.project_to_plan` (border points);
+    boundaries; ``borders``: the measured border points (:func:`border_offsets`).
+    ``taper``: where a lane count change fades (module docstring);
+    ``projection_step_m``: of :func:`.profile.project_to_plan` (stripe points);
     ``width_step_m``: sample step of widths without measured borders; ``pull_scale``: of
     :func:`.profile.fit_profile`."""
-    borders = border_offsets(chain, plan, piece_s_m, step_m=projection_step_m)
     offset = _lane_offset(borders, profile)
     counts = [lane_count(p) for p in chain.pieces]
     widths = {
@@ -277,32 +278,55 @@ def _groups(chain: Chain, counts: Sequence[int]) -> list[tuple[int, int]]:
     return out
 
 
-def border_offsets(
-    chain: Chain, plan: PlanFit, piece_s_m: FloatArray, *, step_m: float
-) -> dict[int, list[tuple[FloatArray, FloatArray]]]:
-    """Border index -> list of (s, t) arrays of measured border points, per piece order.
+#: (piece index, border index) -> (s, t) of that piece's measured border points on the
+#: fitted plan view (:func:`project_borders`)
+ProjectedBorders = dict[tuple[int, int], tuple[FloatArray, FloatArray]]
+#: border index -> the (s, t) arrays of its measured points, one per piece (:func:`border_offsets`)
+BorderOffsets = dict[int, list[tuple[FloatArray, FloatArray]]]
 
-    All border points of the chain are projected in one call (one dense sampling of the
-    plan view every ``step_m``), so the cost is linear in the chain length.
+
+def project_borders(chain: Chain, plan: PlanFit, *, step_m: float) -> ProjectedBorders:
+    """(s, t) of every measured border point of the chain (paper III-H), in piece order
+    and, within a piece, in its result's border order.
+
+    All of them in one call (one dense sampling of the plan view every ``step_m``), once
+    per chain: the layout, the superelevation and each ramp's auxiliary lane read them
+    (each point's projection is its own, so the same floats as projected one user at a
+    time), and the cost stays linear in the chain length however many ramps it has.
     """
     keys: list[tuple[int, int]] = []
     parts: list[FloatArray] = []
     for k, piece in enumerate(chain.pieces):
         if piece.result is None:
             continue
-        for index, pts in sorted(piece.result.borders_m.items()):
-            if len(pts) >= 2:
+        for index, pts in piece.result.borders_m.items():
+            if len(pts):
                 keys.append((k, index))
                 parts.append(np.asarray(pts, dtype=np.float64))
-    out: dict[int, list[tuple[FloatArray, FloatArray]]] = {}
     if not parts:
-        return out
+        return {}
     s_all, t_all = project_to_plan(plan.geometries, plan.length_m, np.vstack(parts), step_m=step_m)
     stops = np.cumsum([len(p) for p in parts])
-    for (k, index), stop, part in zip(keys, stops, parts, strict=True):
-        s, t = s_all[stop - len(part) : stop], t_all[stop - len(part) : stop]
-        inside = (s > piece_s_m[k] - 1.0) & (s < piece_s_m[k + 1] + 1.0)
-        out.setdefault(index, []).append((s[inside], t[inside]))
+    return {
+        key: (s_all[stop - len(part) : stop], t_all[stop - len(part) : stop])
+        for key, stop, part in zip(keys, stops, parts, strict=True)
+    }
+
+
+def border_offsets(
+    chain: Chain, projected: ProjectedBorders, piece_s_m: FloatArray
+) -> BorderOffsets:
+    """Border index -> list of (s, t) arrays of measured border points, per piece order:
+    the borders of at least two points, within 1 m of their piece's s range."""
+    out: BorderOffsets = {}
+    for k, piece in enumerate(chain.pieces):
+        if piece.result is None:
+            continue
+        for index, pts in sorted(piece.result.borders_m.items()):
+            if len(pts) >= 2:
+                s, t = projected[(k, index)]
+                inside = (s > piece_s_m[k] - 1.0) & (s < piece_s_m[k + 1] + 1.0)
+                out.setdefault(index, []).append((s[inside], t[inside]))
     return out
 
 
