@@ -13,6 +13,7 @@ reader (:mod:`.ins` for poses, as :func:`~lidar2xodr.io.bag.ins.read_inspva` doe
 
 from __future__ import annotations
 
+import functools
 from importlib import resources
 from typing import TYPE_CHECKING, Any
 
@@ -73,12 +74,20 @@ def make_typestore(*, ros1: bool) -> Typestore:
     Types the store already has (tf2_msgs in Humble) are kept as they are.
     """
     store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
+    store.register(dict(_bundled_types(ros1)))
+    return store
+
+
+@functools.cache
+def _bundled_types(ros1: bool) -> tuple[tuple[str, Any], ...]:
+    """The bundled types the store of ``ros1`` lacks, parsed once per process: every bag
+    opened builds a store, and parsing the ``.msg`` files is most of it (0.13 s)."""
+    store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
     types: dict[str, Any] = {}
     for msgtype in BUNDLED_MSGS:
         if msgtype not in store.fielddefs:
             types.update(get_types_from_msg(bundled_msg_text(msgtype), msgtype))
-    store.register(types)
-    return store
+    return tuple(types.items())
 
 
 def stamp_ns(stamp: Any) -> int:
