@@ -14,6 +14,7 @@ from lidar2xodr.extraction.guide import build_guide
 from lidar2xodr.extraction.lane_matching import profile_widths_m
 from lidar2xodr.extraction.reference_line import (
     _on_their_line,
+    _spaced,
     edge_lines_from_the_road_side,
     measure_lane_widths,
     offsets_to_reference,
@@ -263,3 +264,25 @@ def test_edge_lines_are_placed_from_their_road_side() -> None:
     )
     assert abs(placed[0].centre_m[1]) < 0.01 and abs(placed[1].centre_m[1]) < 0.01
     assert placed[2] is right and placed[3] is sparse  # a separator; too few points
+
+
+@pytest.mark.parametrize("count", [1, 2, 63, 64, 65, 300])
+@pytest.mark.parametrize("spacing_m", [0.05, 0.4, 7.0])
+def test_spaced_keeps_each_first_point_a_step_from_the_last_kept(
+    count: int, spacing_m: float
+) -> None:
+    """The track thinned to points ``step`` apart: each kept point is the first one at least
+    a step from the one kept before it (a vehicle that stops and reverses included)."""
+    rng = np.random.default_rng(count)
+    points = np.cumsum(rng.normal(size=(count, 3)) * spacing_m, axis=0)
+    step_m = 5.0
+    kept = _spaced(points, step_m)
+    index = [int(np.flatnonzero((points == k).all(axis=1))[0]) for k in kept]
+    assert index[0] == 0
+    expected = [0]
+    for k in range(1, count):
+        if np.hypot(*(points[k, :2] - points[expected[-1], :2])) >= step_m:
+            expected.append(k)
+    if len(expected) < 2:
+        expected.append(count - 1)
+    assert index == expected

@@ -38,6 +38,7 @@ log = logging.getLogger(__name__)
 _MAD_TO_SIGMA = 1.4826  # not tuning: a normal distribution's sigma per median absolute deviation
 _HALF_TOLERANCE = 1e-9  # not tuning: cumulated weights this close to half are half (rounding)
 _TRACK_STEP_M = 5.0  # numerical: track points this far apart: a tangent free of GNSS noise
+_SPACED_WINDOW = 64  # numerical: track points tested at once by _spaced (no effect on it)
 # not tuning: the road-side quantile of an edge marking's points across (0.5 +- this)
 _EDGE_QUANTILE_FROM_MIDDLE = 0.4
 
@@ -375,9 +376,16 @@ def _spaced(points_m: FloatArray, step_m: float) -> FloatArray:
     """The points (N, 3) in order, each at least ``step_m`` from the last one kept (a
     standing vehicle's repeated positions give a polyline no direction)."""
     keep = [0]
-    for k in range(1, len(points_m)):
-        if float(np.hypot(*(points_m[k, :2] - points_m[keep[-1], :2]))) >= step_m:
-            keep.append(k)
+    xy = points_m[:, :2]
+    k = 1
+    while k < len(xy):  # the next point far enough, looked for _SPACED_WINDOW at a time
+        step = xy[k : k + _SPACED_WINDOW] - xy[keep[-1]]
+        far = np.flatnonzero(np.hypot(step[:, 0], step[:, 1]) >= step_m)
+        if far.size:
+            keep.append(k + int(far[0]))
+            k = keep[-1] + 1
+        else:
+            k += _SPACED_WINDOW
     if len(keep) < 2:
         keep.append(len(points_m) - 1)
     return np.asarray(points_m[keep])
