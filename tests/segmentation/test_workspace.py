@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -236,3 +237,21 @@ def test_overwrite_clears_segments_results_and_manifest(tmp_path: Path) -> None:
     assert fresh.segment_ids() == []
     assert fresh.read_result("w1-e0-f") is None
     assert (tmp_path / "notes.txt").read_text() == "mine"
+
+
+def test_overwrite_deletes_the_old_folders_beside_the_run(tmp_path: Path) -> None:
+    """Issue 18: the old segments are moved aside at once and deleted by a thread; a folder
+    a killed run left aside goes with the next overwrite."""
+    ws = make_workspace(tmp_path)
+    ws.write_result(make_result())
+    left = tmp_path / ".results.removed-killed"
+    (left / "sub").mkdir(parents=True)
+    (left / "sub" / "old.npz").write_bytes(b"x")
+    Workspace.create(
+        tmp_path, config=ws.config, frame=FRAME, network=synthetic.network(), overwrite=True
+    )
+    assert (tmp_path / "segments").is_dir() and not any((tmp_path / "results").iterdir())
+    for thread in threading.enumerate():
+        if thread.name.startswith("remove "):
+            thread.join()
+    assert not list(tmp_path.glob(".*.removed-*"))

@@ -39,6 +39,7 @@ import json
 import os
 import shutil
 import tempfile
+import threading
 import uuid
 import zipfile
 from collections.abc import Iterable, Iterator, Mapping
@@ -180,14 +181,15 @@ class Workspace:
         """A new, empty workspace in ``path`` (a folder or fsspec URL, created if missing).
 
         An existing workspace there is an error unless ``overwrite``; then its segments,
-        results, manifest and lane shifts are removed (nothing else in the folder is touched).
+        results, manifest and lane shifts are removed (nothing else in the folder is touched;
+        see :func:`_remove_folder` for how).
         """
         at = _Location.of(path)
         if at.fs.exists(at.file("workspace.json")):
             if not overwrite:
                 raise WorkspaceError(f"{at.shown}: already a workspace; use --force to rebuild it")
             for sub in ("segments", "results"):
-                _remove(at, sub, recursive=True)
+                _remove_folder(at, sub)
             _remove(at, "manifest.json")
             _remove(at, "reconcile.json")
             _remove(at, "second_pass.json")
@@ -571,6 +573,31 @@ def _atomic_open_at(at: _Location, name: str, *, durable: bool = True) -> Iterat
 def _remove(at: _Location, name: str, *, recursive: bool = False) -> None:
     """Delete a workspace file (or folder); nothing when it is missing."""
     _remove_path(at, at.file(name), recursive=recursive)
+
+
+def _remove_folder(at: _Location, name: str) -> None:
+    """Delete a workspace folder. A local one is moved aside (one rename: the name is free
+    at once) and deleted by a thread while the run goes on: deleting the segments of a
+    4 km drive took 0.36 s, of a 100 km drive several seconds, at the start of every
+    rebuild. The interpreter waits for the thread before it exits; a folder left aside by
+    a killed run is deleted with the next one's."""
+    if at.local is None:
+        _remove(at, name, recursive=True)
+        return
+    leftovers = list(at.local.glob(f".{name}.removed-*"))
+    with suppress(FileNotFoundError):
+        aside = at.local / f".{name}.removed-{uuid.uuid4().hex}"
+        (at.local / name).rename(aside)
+        leftovers.append(aside)
+    if leftovers:
+        threading.Thread(
+            target=_delete_all, args=(leftovers,), name=f"remove {name}", daemon=False
+        ).start()
+
+
+def _delete_all(folders: list[Path]) -> None:
+    for folder in folders:
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 def _remove_path(at: _Location, path: str, *, recursive: bool = False) -> None:
