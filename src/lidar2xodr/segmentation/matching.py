@@ -331,7 +331,9 @@ class _Transitions:
         self._outgoing = outgoing
         self._incoming = incoming
         self._cache: dict[tuple[int, int], float] = {}
-        self._matrices: dict[tuple[bytes, bytes], FloatArray] = {}
+        self._rows: dict[
+            tuple[tuple[int, ...], tuple[int, ...]], tuple[tuple[float, ...], ...]
+        ] = {}
 
     def cost(self, a: int, b: int) -> float:
         key = (a, b)
@@ -360,13 +362,16 @@ class _Transitions:
         downstream_a = _within(ea.to_node, self._outgoing, self._hops - 1)
         return not downstream_a.isdisjoint(_within(eb.to_node, self._outgoing, self._hops - 1))
 
-    def matrix(self, previous: IntArray, current: IntArray) -> FloatArray:
-        """(K_prev, K_cur) transition costs, cached per pair of candidate sets."""
-        key = (previous.tobytes(), current.tobytes())
-        cached = self._matrices.get(key)
+    def rows(
+        self, previous: tuple[int, ...], current: tuple[int, ...]
+    ) -> tuple[tuple[float, ...], ...]:
+        """The transition costs from each edge of ``previous`` (rows) to each of ``current``,
+        cached per pair of candidate sets."""
+        key = (previous, current)
+        cached = self._rows.get(key)
         if cached is None:
-            cached = np.array([[self.cost(int(a), int(b)) for b in current] for a in previous])
-            self._matrices[key] = cached
+            cached = tuple(tuple(self.cost(a, b) for b in current) for a in previous)
+            self._rows[key] = cached
         return cached
 
 
@@ -407,25 +412,36 @@ def _decode_run(
     transitions: _Transitions,
     chosen: IntArray,
 ) -> None:
-    """Min-sum decoding of one run; writes the chosen candidate position into ``chosen``."""
+    """Min-sum decoding of one run; writes the chosen candidate position into ``chosen``.
+
+    In Python floats: a timestep has one to a few candidates, and numpy's cost per call was
+    most of the decoding (13 000 timesteps per 4 km). The same float64 sums, and the first
+    of equal minima wins, as with ``np.argmin`` (the costs are finite: a candidate passed
+    the distance and heading gates)."""
     first, stop = run
-    accumulated = candidates.cost[candidates.at(first)].copy()
-    # back pointers of all the run's candidates in one array (one per candidate, at its
-    # position): an array per timestep cost ~100 B of overhead each, 15 MB on a 50 km drive
+    offsets = (candidates.offsets[first : stop + 1] - candidates.offsets[first]).tolist()
     base = int(candidates.offsets[first])
-    back = np.zeros(int(candidates.offsets[stop]) - base, dtype=np.int64)
-    for t in range(first + 1, stop):
-        previous = candidates.edge[candidates.at(t - 1)]
-        current = candidates.edge[candidates.at(t)]
-        total = accumulated[:, None] + transitions.matrix(previous, current)
-        best = np.argmin(total, axis=0)
-        back[candidates.offsets[t] - base : candidates.offsets[t + 1] - base] = best
-        accumulated = total[best, np.arange(current.size)] + candidates.cost[candidates.at(t)]
-    position = int(np.argmin(accumulated))
-    for t in range(stop - 1, first - 1, -1):
-        chosen[t] = candidates.offsets[t] + position
-        if t > first:
-            position = int(back[candidates.offsets[t] - base + position])
+    edges = candidates.edge[base : base + offsets[-1]].tolist()
+    costs = candidates.cost[base : base + offsets[-1]].tolist()
+    back = [0] * offsets[-1]  # the best previous candidate of each candidate of the run
+    accumulated = costs[: offsets[1]]
+    for t in range(1, stop - first):
+        lo, hi = offsets[t], offsets[t + 1]
+        rows = transitions.rows(tuple(edges[offsets[t - 1] : lo]), tuple(edges[lo:hi]))
+        step: list[float] = []
+        for j in range(hi - lo):
+            best, total = 0, accumulated[0] + rows[0][j]
+            for i in range(1, len(accumulated)):
+                if (value := accumulated[i] + rows[i][j]) < total:
+                    best, total = i, value
+            back[lo + j] = best
+            step.append(total + costs[lo + j])
+        accumulated = step
+    position = accumulated.index(min(accumulated))
+    for t in range(stop - first - 1, -1, -1):
+        chosen[first + t] = base + offsets[t] + position
+        if t > 0:
+            position = back[offsets[t] + position]
 
 
 def _result(time_ns: IntArray, chosen: IntArray, candidates: _Candidates) -> MatchResult:
