@@ -489,3 +489,12 @@ def test_a_second_pass_is_kept_while_its_segment_and_neighbours_are_unchanged(
     assert after != before
     ws.write_lane_shifts({middle: 1})
     assert second_pass_inputs(ws, [middle]) not in (before, after)
+
+
+def test_the_fork_server_the_cli_starts_early_imports_what_the_pools_would() -> None:
+    """Issue 18: ``build`` starts the workers' fork server before it imports the pipeline;
+    the pool then uses that server, so it must preload what the pool asks for."""
+    from lidar2xodr.cli import FORK_SERVER_PRELOAD
+    from lidar2xodr.pipeline import WORKER_MODULES, executor
+
+    assert FORK_SERVER_PRELOAD == (executor.__name__, *WORKER_MODULES)

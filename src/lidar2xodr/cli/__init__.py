@@ -345,6 +345,8 @@ def build_cmd(
     as_json: bool,
 ) -> None:
     """Build the OpenDRIVE map of a drive: segment, extract, export (paper Fig. 2)."""
+    if scheduler is None and dask_workers is None:
+        _start_fork_server(jobs)
     from lidar2xodr.config import load_config, names_a_profile, with_poses
     from lidar2xodr.pipeline import build
 
@@ -381,6 +383,31 @@ def build_cmd(
     echo_run_summary(stats)
     extra = [str(p) for p in (scenario_out, lanelet2) if p is not None]
     click.echo(f"wrote {out}" + "".join(f" and {p}" for p in extra))
+
+
+#: what the fork server of a local pool imports (``lidar2xodr.pipeline.executor``'s
+#: preload: the executor and :data:`lidar2xodr.pipeline.WORKER_MODULES`)
+FORK_SERVER_PRELOAD = (
+    "lidar2xodr.pipeline.executor",
+    "lidar2xodr.pipeline.tasks",
+    "lidar2xodr.extraction",
+)
+
+
+def _start_fork_server(jobs: int | None) -> None:
+    """Start the server a local pool forks its workers from (``pipeline.executor``) before
+    this process imports the pipeline (issue 18): each import takes about 1 s, and the two
+    then share the two cores, instead of the workers' import starting after this one and
+    the first segment waiting for it. The pool uses the running server."""
+    if (jobs if jobs is not None else (os.cpu_count() or 1)) < 2:
+        return
+    import multiprocessing
+    from multiprocessing import forkserver
+
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return
+    multiprocessing.get_context("forkserver").set_forkserver_preload(list(FORK_SERVER_PRELOAD))
+    forkserver.ensure_running()
 
 
 # @export

@@ -66,6 +66,9 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
+#: what the workers of a build run, imported by each as soon as it starts
+WORKER_MODULES = (extract_task.__module__, "lidar2xodr.extraction")
+
 
 def segment_drive(
     bags: Sequence[Path],
@@ -280,9 +283,8 @@ def build(
     there): see :func:`export_workspace`."""
     times: dict[str, float] = {}
     clock = time.perf_counter()
-    warm = (extract_task.__module__, "lidar2xodr.extraction")  # what the workers will run
     with executor_session(
-        jobs=jobs, scheduler=scheduler, dask_workers=dask_workers, warm=warm
+        jobs=jobs, scheduler=scheduler, dask_workers=dask_workers, warm=WORKER_MODULES
     ) as executor:
         store = segment_drive(
             bags,
