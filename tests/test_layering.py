@@ -10,9 +10,10 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "src" / "lidar2xodr"
 
-#: Shared by all: types, config, file writing, frames and geometry.
+#: Shared by all: types, config, file writing (and the workspace's array files), frames
+#: and geometry.
 SHARED = frozenset(
-    {"lidar2xodr", "errors", "model", "config", "files", "geo", "geometry", "localize"}
+    {"lidar2xodr", "errors", "model", "config", "files", "npz", "geo", "geometry", "localize"}
 )
 STEPS = frozenset({"trajectory", "segmentation", "extraction", "reconcile", "export"})
 

@@ -497,4 +497,4 @@ def test_the_fork_server_the_cli_starts_early_imports_what_the_pools_would() -> 
     from lidar2xodr.cli import FORK_SERVER_PRELOAD
     from lidar2xodr.pipeline import WORKER_MODULES, executor
 
-    assert FORK_SERVER_PRELOAD == (executor.__name__, *WORKER_MODULES)
+    assert (executor.__name__, *WORKER_MODULES) == FORK_SERVER_PRELOAD

@@ -53,6 +53,7 @@ from fsspec.core import split_protocol, url_to_fs  # type: ignore[import-untyped
 from fsspec.implementations.local import LocalFileSystem  # type: ignore[import-untyped]
 from numpy.typing import NDArray
 
+from lidar2xodr import npz
 from lidar2xodr.config import Config, dump_config, loads_config
 from lidar2xodr.errors import ConfigError, WorkspaceError
 from lidar2xodr.files import atomic_open
@@ -77,7 +78,6 @@ from lidar2xodr.segmentation.records import (
 
 FORMAT = "lidar2xodr-workspace"
 VERSION = 1
-_ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 #: Bytes a file for a remote store is buffered in memory before spilling to a local temp file.
 _SPOOL_BYTES = 64 * 2**20
 #: Suffix of second-pass result files (segment ids never hold a dot).
@@ -609,7 +609,7 @@ def _write_npz(
     at: _Location, name: str, arrays: Mapping[str, NDArray[Any]], *, durable: bool = True
 ) -> None:
     with _atomic_open_at(at, name, durable=durable) as handle:
-        _write_npz_to(handle, arrays)
+        npz.write_npz(handle, arrays)
 
 
 def _read_npz(at: _Location, name: str) -> dict[str, NDArray[Any]]:
@@ -624,27 +624,7 @@ def write_npz(path: Path, arrays: Mapping[str, NDArray[Any]], *, durable: bool =
     """An uncompressed npz with a fixed timestamp (equal data -> equal bytes), atomic
     (``durable``: see :func:`~lidar2xodr.files.atomic_open`)."""
     with atomic_open(path, durable=durable) as handle:
-        _write_npz_to(handle, arrays)
-
-
-def _write_npz_to(handle: IO[bytes], arrays: Mapping[str, NDArray[Any]]) -> None:
-    with zipfile.ZipFile(handle, "w") as archive:
-        for name, array in arrays.items():
-            info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_TIME)
-            with archive.open(info, "w", force_zip64=True) as member:
-                _write_npy(member, np.ascontiguousarray(array))
-
-
-def _write_npy(handle: IO[bytes], array: NDArray[Any]) -> None:
-    """The bytes of ``np.lib.format.write_array`` (format 1.0, no pickles), the data
-    written from the array's own buffer: numpy copies it into bytes first when the
-    target is not a real file (a zip member), 0.2 s of the 600 MB a 4 km Horizon drive
-    writes (issue 18)."""
-    if array.dtype.hasobject:
-        raise ValueError("Object arrays cannot be saved (no pickles in a workspace)")
-    header = np.lib.format.header_data_from_array_1_0(array)
-    np.lib.format.write_array_header_1_0(handle, header)
-    handle.write(array.reshape(-1).view(np.uint8).data)
+        npz.write_npz(handle, arrays)
 
 
 def read_npz(path: Path) -> dict[str, NDArray[Any]]:
@@ -657,8 +637,10 @@ def read_npz(path: Path) -> dict[str, NDArray[Any]]:
 
 def _load_npz(source: Path | IO[bytes], shown: str) -> dict[str, NDArray[Any]]:
     try:
-        with np.load(source, allow_pickle=False) as archive:
-            return {name: archive[name] for name in archive.files}
+        if isinstance(source, Path):
+            with source.open("rb") as handle:
+                return npz.read_npz(handle)
+        return npz.read_npz(source)
     except FileNotFoundError:
         raise
     except (OSError, ValueError, zipfile.BadZipFile) as err:
