@@ -383,22 +383,21 @@ def merge_collinear(
     ids = np.unique(labels[labels >= 0])
     if ids.size < 2:
         return labels
-    end_arr, axis_arr, spans = _cluster_ends(
+    ends, axes, spans = _cluster_ends(
         _grouped(xyz_m, labels), end_m=end_m, end_axis_m=end_axis_m, axis_min_m=axis_min_m
     )
-    owner = np.arange(end_arr.shape[0]) // 2  # ends 2k (low) and 2k + 1 (high) of cluster k
-    parent = np.arange(ids.size)
-    for a, b in cKDTree(end_arr).query_pairs(gap_m):
-        if owner[a] == owner[b]:
-            continue
-        offsets = [
-            _off_axis(end_arr[a], axis_arr[a], end_arr[b]) if spans[a] >= axis_min_m else 0.0,
-            _off_axis(end_arr[b], axis_arr[b], end_arr[a]) if spans[b] >= axis_min_m else 0.0,
-        ]
-        if max(spans[a], spans[b]) >= axis_min_m and max(offsets) <= lateral_m:
-            ra, rb = _root(parent, int(owner[a])), _root(parent, int(owner[b]))
-            parent[max(ra, rb)] = min(ra, rb)
-    roots = np.array([_root(parent, k) for k in range(ids.size)])
+    owner = np.arange(ends.shape[0]) // 2  # ends 2k (low) and 2k + 1 (high) of cluster k
+    pairs = cKDTree(ends).query_pairs(gap_m, output_type="ndarray")
+    a, b = pairs[:, 0], pairs[:, 1]
+    # an end without a direction of its own (span below axis_min_m) imposes no offset
+    off_a = np.where(spans[a] >= axis_min_m, _off_axis(ends[a], axes[a], ends[b]), 0.0)
+    off_b = np.where(spans[b] >= axis_min_m, _off_axis(ends[b], axes[b], ends[a]), 0.0)
+    join = (
+        (owner[a] != owner[b])
+        & (_larger(spans[a], spans[b]) >= axis_min_m)
+        & (_larger(off_a, off_b) <= lateral_m)
+    )
+    roots = _lowest_linked(ids.size, owner[a[join]], owner[b[join]])
     lookup = np.full(int(labels.max()) + 1, -1, dtype=np.int64)
     lookup[ids] = ids[roots]
     out: NDArray[np.int64] = np.where(labels >= 0, lookup[np.maximum(labels, 0)], -1)
@@ -442,16 +441,35 @@ def _cluster_ends(
     return ends, axes, spans
 
 
-def _off_axis(origin: FloatArray, axis: FloatArray, point: FloatArray) -> float:
+def _off_axis(origin: FloatArray, axis: FloatArray, point: FloatArray) -> FloatArray:
+    """Distances (P,) of (P, 3) points from the lines through ``origin`` along unit ``axis``.
+
+    Row-wise sums in the order of a 3-vector dot product, so each equals
+    ``np.linalg.norm(rel - (rel @ axis) * axis)`` of its row.
+    """
     rel = point - origin
-    return float(np.linalg.norm(rel - (rel @ axis) * axis))
+    along = (rel[:, 0] * axis[:, 0] + rel[:, 1] * axis[:, 1]) + rel[:, 2] * axis[:, 2]
+    perp = rel - along[:, None] * axis
+    out: FloatArray = np.sqrt(
+        (perp[:, 0] * perp[:, 0] + perp[:, 1] * perp[:, 1]) + perp[:, 2] * perp[:, 2]
+    )
+    return out
 
 
-def _root(parent: NDArray[np.int64], k: int) -> int:
-    while parent[k] != k:
-        parent[k] = parent[parent[k]]
-        k = int(parent[k])
-    return k
+def _larger(first: FloatArray, second: FloatArray) -> FloatArray:
+    """Python's ``max(first, second)`` per element (the first unless the second is larger)."""
+    out: FloatArray = np.where(second > first, second, first)
+    return out
+
+
+def _lowest_linked(count: int, a: IntArray, b: IntArray) -> IntArray:
+    """For each of ``count`` nodes the lowest node connected to it by the edges (a, b)."""
+    graph = csr_matrix((np.ones(a.size, np.int8), (a, b)), shape=(count, count))
+    _, component = connected_components(graph, directed=False)
+    lowest = np.full(count, count, dtype=np.int64)
+    np.minimum.at(lowest, component, np.arange(count, dtype=np.int64))
+    out: IntArray = lowest.take(component)
+    return out
 
 
 def _split(
