@@ -313,7 +313,8 @@ def dbscan(
     pairs = tree.query_pairs(eps_m, output_type="ndarray")
     i, j = pairs[:, 0], pairs[:, 1]
     core = np.bincount(i, minlength=n) + np.bincount(j, minlength=n) + 1 >= min_samples
-    both = core[i] & core[j]
+    core_i, core_j = core.take(i), core.take(j)
+    both = core_i & core_j
     graph = csr_matrix((np.ones(int(both.sum()), np.int8), (i[both], j[both])), shape=(n, n))
     _, component = connected_components(graph, directed=False)
     cores = np.flatnonzero(core)
@@ -321,10 +322,9 @@ def dbscan(
     number = np.empty(int(component.max()) + 1, dtype=np.int64)
     number[found[np.argsort(first)]] = np.arange(found.size)
     labels[cores] = number[component[cores]]
-    source, target = np.concatenate([i, j]), np.concatenate([j, i])
-    touch = core[source] & ~core[target]
     lowest = np.full(n, n, dtype=np.int64)
-    np.minimum.at(lowest, target[touch], labels[source[touch]])
+    for source, target, touch in ((i, j, core_i & ~core_j), (j, i, core_j & ~core_i)):
+        np.minimum.at(lowest, target[touch], labels[source[touch]])
     border = lowest < n
     labels[border] = lowest[border]
     return labels
