@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -53,6 +53,10 @@ class PointGroups:
     starts: IntArray
     counts: IntArray
     owner: IntArray
+    # :meth:`centred`, once: the directions and the markings of one grouping both need it
+    _centred: list[tuple[FloatArray, list[FloatArray]]] = field(
+        default_factory=list, init=False, repr=False, compare=False
+    )
 
     @classmethod
     def of(cls, groups: Sequence[FloatArray]) -> PointGroups:
@@ -69,7 +73,8 @@ class PointGroups:
 
     def parts(self) -> list[FloatArray]:
         """The groups as (n_k, 3) views."""
-        return np.split(self.points_m, self.starts[1:]) if self.counts.size else []
+        ends = (self.starts + self.counts).tolist()
+        return [self.points_m[a:b] for a, b in zip(self.starts.tolist(), ends, strict=True)]
 
     def sums(self, values: FloatArray) -> FloatArray:
         """Per-group sums (K,) of (N,) values."""
@@ -77,10 +82,14 @@ class PointGroups:
         return out
 
     def centred(self) -> tuple[FloatArray, list[FloatArray]]:
-        """Group means (K, 3) and the three centred coordinate columns (N,)."""
-        cols = [np.ascontiguousarray(self.points_m[:, j]) for j in range(3)]
-        mean = np.stack([self.sums(c) for c in cols], axis=1) / self.counts[:, None]
-        return mean, [c - mean[:, j].take(self.owner) for j, c in enumerate(cols)]
+        """Group means (K, 3) and the three centred coordinate columns (N,); read-only
+        by convention (computed once per instance and shared)."""
+        if not self._centred:
+            cols = [np.ascontiguousarray(self.points_m[:, j]) for j in range(3)]
+            mean = np.stack([self.sums(c) for c in cols], axis=1) / self.counts[:, None]
+            centred = [c - mean[:, j].take(self.owner) for j, c in enumerate(cols)]
+            self._centred.append((mean, centred))
+        return self._centred[0]
 
 
 def orient_rows(directions: FloatArray) -> FloatArray:
@@ -135,11 +144,10 @@ def markings_from_groups(
     width = np.where(several, (q_hi - q_lo) / _INNER_SHARE, 0.0)
     q_mid = np.where(several, q_mid, 0.0)
     centre = mean + directions * ((lo + hi) / 2)[:, None] + side * q_mid[:, None]
-    length = hi - lo
-    return [
-        Marking(p, centre[k], directions[k], float(length[k]), float(width[k]), bool(solid[k]))
-        for k, p in enumerate(groups.parts())
-    ]
+    rows = zip(
+        groups.parts(), centre, directions, (hi - lo).tolist(), width.tolist(), solid, strict=True
+    )
+    return [Marking(p, c, d, length, w, bool(s)) for p, c, d, length, w, s in rows]
 
 
 def _group_quantiles(groups: PointGroups, values: FloatArray) -> list[FloatArray]:
@@ -481,5 +489,8 @@ def _split(
     count = max(2, round((hi - lo) / part_length_m))
     edges = np.linspace(lo, hi, count + 1)
     index = np.clip(np.searchsorted(edges, along, side="right") - 1, 0, count - 1)
-    parts = [points_m[index == k] for k in range(count)]
+    # one stable sort by part instead of a mask per part: each part keeps the points' order
+    ordered = points_m[stable_order(index)]
+    ends = np.cumsum(np.bincount(index, minlength=count)).tolist()
+    parts = [ordered[a:b] for a, b in zip([0, *ends[:-1]], ends, strict=True)]
     return [p for p in parts if p.shape[0] >= min_points]
