@@ -427,26 +427,56 @@ def _cluster_ends(
         np.maximum.reduceat(along, clusters.starts),
     )
     ends = np.empty((2 * k, 3))
-    axes = np.repeat(direction, 2, axis=0)
     spans = np.zeros(2 * k)
+    near_ends: list[tuple[NDArray[np.bool_], IntArray]] = []
     for e, extreme in enumerate(extremes):
         off = np.abs(along - extreme.take(own))
-        tip = off <= end_m
-        tip_count = np.bincount(own[tip], minlength=k)
-        for j in range(3):
-            ends[e::2, j] = np.bincount(own[tip], clusters.points_m[tip, j], k) / tip_count
+        ends[e::2] = _tip_means(clusters, off <= end_m)
         near = off <= end_axis_m
         top = np.maximum.reduceat(np.where(near, along, -np.inf), clusters.starts)
         bottom = np.minimum.reduceat(np.where(near, along, np.inf), clusters.starts)
         spans[e::2] = top - bottom
-        wide = np.flatnonzero(top - bottom >= axis_min_m)
-        if wide.size:
-            pick = near & np.isin(own, wide)
-            sub = PointGroups._from_counts(
-                clusters.points_m[pick], np.bincount(own[pick], minlength=k)[wide]
-            )
-            axes[2 * wide + e] = principal_directions(sub)
-    return ends, axes, spans
+        near_ends.append((near, np.flatnonzero(spans[e::2] >= axis_min_m)))
+    return ends, _end_axes(clusters, direction, near_ends), spans
+
+
+def _tip_means(clusters: PointGroups, tip: NDArray[np.bool_]) -> FloatArray:
+    """Per cluster the mean (K, 3) of its points flagged in ``tip`` (N,)."""
+    k = clusters.counts.shape[0]
+    index = np.flatnonzero(tip)
+    who = clusters.owner.take(index)
+    columns = [np.bincount(who, clusters.points_m[index, j], k) for j in range(3)]
+    out: FloatArray = np.stack(columns, axis=1) / np.bincount(who, minlength=k)[:, None]
+    return out
+
+
+def _end_axes(
+    clusters: PointGroups,
+    direction: FloatArray,
+    near_ends: list[tuple[NDArray[np.bool_], IntArray]],
+) -> FloatArray:
+    """Local axes (2K, 3) of both ends: the principal axis of the points ``near`` (N,) each
+    end of the ``wide`` clusters, the cluster's ``direction`` (K, 3) elsewhere.
+
+    Both ends in one :func:`principal_directions` call (its groups are independent).
+    """
+    k = clusters.counts.shape[0]
+    axes = np.repeat(direction, 2, axis=0)
+    points: list[FloatArray] = []
+    counts: list[IntArray] = []
+    rows: list[IntArray] = []
+    for e, (near, wide) in enumerate(near_ends):
+        listed = np.zeros(k, dtype=bool)
+        listed[wide] = True
+        pick = np.flatnonzero(near & listed.take(clusters.owner))
+        points.append(clusters.points_m[pick])
+        counts.append(np.bincount(clusters.owner.take(pick), minlength=k)[wide])
+        rows.append(2 * wide + e)
+    row = np.concatenate(rows)
+    if row.size:
+        sub = PointGroups._from_counts(np.concatenate(points), np.concatenate(counts))
+        axes[row] = principal_directions(sub)
+    return axes
 
 
 def _off_axis(origin: FloatArray, axis: FloatArray, point: FloatArray) -> FloatArray:
