@@ -323,8 +323,7 @@ def dbscan(
     core = np.bincount(i, minlength=n) + np.bincount(j, minlength=n) + 1 >= min_samples
     core_i, core_j = core.take(i), core.take(j)
     both = core_i & core_j
-    graph = csr_matrix((np.ones(int(both.sum()), np.int8), (i[both], j[both])), shape=(n, n))
-    _, component = connected_components(graph, directed=False)
+    component = _components(n, i[both], j[both])
     cores = np.flatnonzero(core)
     found, first = np.unique(component[cores], return_index=True)
     number = np.empty(int(component.max()) + 1, dtype=np.int64)
@@ -336,6 +335,22 @@ def dbscan(
     border = lowest < n
     labels[border] = lowest[border]
     return labels
+
+
+def _components(n: int, i: IntArray, j: IntArray) -> IntArray:
+    """Connected component (n,) of every node of the undirected graph with edges (i, j).
+
+    The CSR rows are filled after one stable radix sort of the sources; the columns within a
+    row stay unsorted, which the traversal does not need: building it from (i, j) pairs
+    would also sort every row (the graph of DBSCAN's pairs in half the time).
+    """
+    indptr = np.zeros(n + 1, dtype=np.int32)
+    np.cumsum(np.bincount(i, minlength=n), out=indptr[1:])
+    columns = j.take(stable_order(i)).astype(np.int32)
+    graph = csr_matrix((np.ones(i.size), columns, indptr), shape=(n, n))
+    _, component = connected_components(graph, directed=False)
+    out: IntArray = component
+    return out
 
 
 def stable_order(keys: IntArray) -> IntArray:
@@ -502,8 +517,7 @@ def _larger(first: FloatArray, second: FloatArray) -> FloatArray:
 
 def _lowest_linked(count: int, a: IntArray, b: IntArray) -> IntArray:
     """For each of ``count`` nodes the lowest node connected to it by the edges (a, b)."""
-    graph = csr_matrix((np.ones(a.size, np.int8), (a, b)), shape=(count, count))
-    _, component = connected_components(graph, directed=False)
+    component = _components(count, a, b)
     lowest = np.full(count, count, dtype=np.int64)
     np.minimum.at(lowest, component, np.arange(count, dtype=np.int64))
     out: IntArray = lowest.take(component)
