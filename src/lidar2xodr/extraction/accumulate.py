@@ -280,9 +280,11 @@ def _accumulate_on_grid(
         u = (clipped - nodes.take(k)).astype(np.float32)
         u32 = u / grid.span_ns.astype(np.float32).take(k)
     cols32 = [np.ascontiguousarray(xyz_sensor_m[:, j], dtype=np.float32) for j in range(3)]
-    # float32 input: a float64 x float32 product casts the columns exactly
+    # float32 input: widened once (exactly, as the float64 x float32 products would cast
+    # them); contiguous float64 columns make each of the nine products a same-type loop
     exact = xyz_sensor_m.dtype == np.float32
-    cols = cols32 if exact else [np.asarray(xyz_sensor_m[:, j], np.float64) for j in range(3)]
+    source = cols32 if exact else [xyz_sensor_m[:, j] for j in range(3)]
+    cols = [np.ascontiguousarray(c, dtype=np.float64) for c in source]
     rot_step = grid.rot_step.astype(np.float32)
     shift_step = grid.shift_step.astype(np.float32)
     out = np.empty((time_ns.shape[0], 3))
