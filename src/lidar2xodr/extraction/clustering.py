@@ -403,7 +403,7 @@ def merge_collinear(
     cluster is too short to have a direction). The gap of a dashed line (12 m) is far above
     ``gap_m``: dashes stay apart.
     """
-    ids = np.unique(labels[labels >= 0])
+    ids = np.flatnonzero(np.bincount(labels[labels >= 0]))  # np.unique of small labels
     if ids.size < 2:
         return labels
     ends, axes, spans = _cluster_ends(
