@@ -57,6 +57,28 @@ def test_fragments_of_one_dash_are_merged_and_blobs_dropped() -> None:
     assert 5.5 < markings[0].length_m < 6.1
 
 
+def test_a_chain_of_fragments_takes_its_lowest_label() -> None:
+    """Fragments of one line, each within the merge gap of the next only, are joined
+    transitively and take the lowest of their labels, whatever the order of the labels; a
+    parallel line 3 m aside keeps its own."""
+    from lidar2xodr.extraction.clustering import merge_collinear
+
+    rng = np.random.default_rng(11)
+    pieces = [_line(rng, x0, x0 + 2.0, 0.0, 80) for x0 in (0.0, 3.0, 6.0)]
+    xyz = np.concatenate([*pieces, _line(rng, 0.0, 8.0, 3.0, 240)])
+    labels = np.repeat(np.array([3, 1, 2, 0], dtype=np.int64), [80, 80, 80, 240])
+    merged = merge_collinear(
+        xyz_m=xyz,
+        labels=labels,
+        gap_m=2.0,
+        lateral_m=0.4,
+        end_m=PARAMS.merge_end_m,
+        end_axis_m=PARAMS.merge_end_axis_m,
+        axis_min_m=PARAMS.merge_axis_min_m,
+    )
+    np.testing.assert_array_equal(merged, np.repeat([1, 1, 1, 0], [80, 80, 80, 240]))
+
+
 def test_batched_markings_match_one_by_one() -> None:
     """The batched principal axes and markings equal the per-cluster functions."""
     from lidar2xodr.extraction.clustering import (
