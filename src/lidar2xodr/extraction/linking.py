@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import itertools
 import logging
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -236,7 +237,7 @@ def lateral_offset(origin_m: FloatArray, direction: FloatArray, points_m: FloatA
     return out
 
 
-def head_of(index: int, predecessor: IntArray) -> int:
+def head_of(index: int, predecessor: IntArray | list[int]) -> int:
     """First marking of the chain holding ``index``."""
     while predecessor[index] >= 0:
         index = int(predecessor[index])
@@ -268,25 +269,27 @@ def link_markings(
     if reliable is None:
         reliable = np.ones(centres_m.shape[0], dtype=bool)
     succ = successor.copy()
-    pred = np.full(succ.shape[0], -1, dtype=np.int64)
-    pred[succ[succ >= 0]] = np.flatnonzero(succ >= 0)
+    pred_array = np.full(succ.shape[0], -1, dtype=np.int64)
+    pred_array[succ[succ >= 0]] = np.flatnonzero(succ >= 0)
     if centres_m.shape[0] < 2:
         return succ
+    pred = pred_array.tolist()  # read per candidate: list items are cheaper than array items
     tree = cKDTree(centres_m)
     distances = np.arange(step_m, max_distance_m + 1e-9, step_m)
-    for i in np.argsort(np.linalg.norm(centres_m, axis=1)):
+    for i in np.argsort(np.linalg.norm(centres_m, axis=1)).tolist():
         if succ[i] >= 0:
             continue
         v = directions[i]
         if pred[i] >= 0:
             own = directions[i]
             link = centres_m[i] - centres_m[pred[i]]
-            if not reliable[i] and float(np.linalg.norm(link)) >= min_step_m:
-                own = link / float(np.linalg.norm(link))  # a partial scan: trust the chain
+            link_m = _norm(link)
+            if not reliable[i] and link_m >= min_step_m:
+                own = link / link_m  # a partial scan: trust the chain
             v = gamma * own + (1 - gamma) * directions[pred[i]]
-            v = v / max(float(np.linalg.norm(v)), 1e-12)
+            v = v / max(_norm(v), 1e-12)
         j = _search(
-            int(i),
+            i,
             v,
             centres_m=centres_m,
             tree=tree,
@@ -302,6 +305,13 @@ def link_markings(
     return succ
 
 
+def _norm(vector: FloatArray) -> float:
+    """``np.linalg.norm`` of a 1-D vector by its own arithmetic (root of the dot product),
+    without its per-call overhead."""
+    flat = vector.ravel(order="K")
+    return math.sqrt(float(flat.dot(flat)))
+
+
 def _search(
     i: int,
     v: FloatArray,
@@ -313,14 +323,16 @@ def _search(
     lateral_m: float,
     max_lateral_m: float,
     min_ahead_m: float,
-    pred: IntArray,
+    pred: list[int],
 ) -> int:
     head = head_of(i, pred)
-    for d in distances:
-        found = np.asarray(tree.query_ball_point(centres_m[i] + v * d, radius_m), dtype=np.int64)
-        found = found[(found != i) & (pred[found] < 0) & (found != head)]
-        if found.size == 0:
+    # all probes in one query; unsorted, each list is that of a single-point query
+    probes = centres_m[i] + v * distances[:, None]
+    for hits in tree.query_ball_point(probes, radius_m, return_sorted=False):
+        free = [j for j in hits if j != i and pred[j] < 0 and j != head]
+        if not free:
             continue
+        found = np.array(free, dtype=np.int64)
         ahead = (centres_m[found] - centres_m[i]) @ v
         found = found[ahead > min_ahead_m]
         ahead = ahead[ahead > min_ahead_m]
