@@ -283,11 +283,11 @@ def link_markings(
         if pred[i] >= 0:
             own = directions[i]
             link = centres_m[i] - centres_m[pred[i]]
-            link_m = _norm(link)
+            link_m = vector_norm(link)
             if not reliable[i] and link_m >= min_step_m:
                 own = link / link_m  # a partial scan: trust the chain
             v = gamma * own + (1 - gamma) * directions[pred[i]]
-            v = v / max(_norm(v), 1e-12)
+            v = v / max(vector_norm(v), 1e-12)
         j = _search(
             i,
             v,
@@ -305,9 +305,9 @@ def link_markings(
     return succ
 
 
-def _norm(vector: FloatArray) -> float:
-    """``np.linalg.norm`` of a 1-D vector by its own arithmetic (root of the dot product),
-    without its per-call overhead."""
+def vector_norm(vector: FloatArray) -> float:
+    """``np.linalg.norm`` of a 1-D vector by its own arithmetic (root of the dot product,
+    same float), without its per-call overhead."""
     flat = vector.ravel(order="K")
     return math.sqrt(float(flat.dot(flat)))
 

@@ -17,11 +17,14 @@ Candidates further than ``max_lateral_m`` from the predicted line are never fuse
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
+from lidar2xodr.extraction.linking import vector_norm
 from lidar2xodr.model import FloatArray
 
-_UP = np.array([0.0, 0.0, 1.0])  # not tuning: the segment frame's vertical
+_UP = (0.0, 0.0, 1.0)  # not tuning: the segment frame's vertical
 
 
 def order_chain(chain: list[int], centres_m: FloatArray) -> list[int]:
@@ -54,9 +57,9 @@ def _end_model(
     """
     end = pts[-1]
     v = pts[-1] - pts[-2] if pts.shape[0] >= 2 else fallback_dir
-    v = v / max(float(np.linalg.norm(v)), 1e-12)
-    side = np.cross(_UP, v)
-    side = side / max(float(np.linalg.norm(side)), 1e-12)
+    v = v / max(vector_norm(v), 1e-12)
+    side = _up_cross(v)
+    side = side / max(vector_norm(side), 1e-12)
     curv = 0.0
     rel = pts - end
     along = rel @ v
@@ -70,6 +73,13 @@ def _end_model(
             max_term = 1.0 / (2 * min_radius_m)  # the parabola term of that radius
             curv = float(np.clip(coef[1], -max_term, max_term))
     return end, v, side, curv
+
+
+def _up_cross(v: FloatArray) -> FloatArray:
+    """``np.cross(_UP, v)`` by its own arithmetic on floats (a tenth of its time)."""
+    ux, uy, uz = _UP
+    vx, vy, vz = v.tolist()
+    return np.array([uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx])
 
 
 def refine_chains(
@@ -150,36 +160,60 @@ def absorb_overlapping(
     """
     order = sorted(range(len(chains)), key=lambda k: -len(chains[k]))
     merged: list[list[int]] = []
+    lines: list[_Polyline | None] = []  # that of each merged chain, None below two centres
     for k in order:
         chain = chains[k]
-        for target in merged:
-            if len(target) >= 2 and _on_polyline(
-                centres_m[chain], centres_m[target], lateral_m, margin=margin, beyond_m=beyond_m
-            ):
+        points = centres_m[chain]
+        for t, target in enumerate(merged):
+            line = lines[t]
+            if line is not None and _on_polyline(points, line, lateral_m):
                 target.extend(chain)
                 target[:] = order_chain(target, centres_m)
+                lines[t] = _polyline(centres_m[target], margin=margin, beyond_m=beyond_m)
                 break
         else:
             merged.append(list(chain))
+            lines.append(
+                _polyline(points, margin=margin, beyond_m=beyond_m) if len(chain) >= 2 else None
+            )
     merged.sort(key=lambda c: float(np.linalg.norm(centres_m[c[0]])))
     return merged
 
 
-def _on_polyline(
-    points: FloatArray, line: FloatArray, lateral_m: float, *, margin: float, beyond_m: float
-) -> bool:
-    """Points overlap the polyline's extent (+ a margin) and all overlapping ones are within
-    ``lateral_m`` of it (points beyond its ends continue it and do not count)."""
+@dataclass(frozen=True, slots=True)
+class _Polyline:
+    """Pieces of a centre polyline: starts ``a`` (S, 3), vectors ``seg`` (S, 3), squared
+    lengths ``seg_len2`` (S,) and the overlap range [``lo``, ``hi``] (S,) in piece units."""
+
+    a: FloatArray
+    seg: FloatArray
+    seg_len2: FloatArray
+    lo: FloatArray
+    hi: FloatArray
+
+
+def _polyline(line: FloatArray, *, margin: float, beyond_m: float) -> _Polyline:
+    """The pieces of a polyline (P >= 2, 3), each overlapped up to ``margin`` of it beyond
+    its ends, the first and last piece up to ``beyond_m`` beyond the polyline's ends."""
     a, b = line[:-1], line[1:]
     seg = b - a
     seg_len2 = np.maximum(np.einsum("ij,ij->i", seg, seg), 1e-12)
-    rel = points[:, None, :] - a[None, :, :]
-    u = np.einsum("pij,ij->pi", rel, seg) / seg_len2
     lo = np.full(seg_len2.shape, -margin)
     hi = np.full(seg_len2.shape, 1 + margin)
     lo[0] = -beyond_m / np.sqrt(seg_len2[0])
     hi[-1] = 1 + beyond_m / np.sqrt(seg_len2[-1])
-    inside = (u >= lo) & (u <= hi)
+    return _Polyline(a, seg, seg_len2, lo, hi)
+
+
+def _on_polyline(points: FloatArray, line: _Polyline, lateral_m: float) -> bool:
+    """Points overlap the polyline's extent (+ a margin) and all overlapping ones are within
+    ``lateral_m`` of it (points beyond its ends continue it and do not count)."""
+    a, seg = line.a, line.seg
+    rel = points[:, None, :] - a[None, :, :]
+    u = np.einsum("pij,ij->pi", rel, seg) / line.seg_len2
+    inside = (u >= line.lo) & (u <= line.hi)
+    if not inside.any():
+        return False
     proj = a[None] + u[..., None] * seg[None]  # extended line: lateral distance only
     dist = np.linalg.norm(points[:, None, :] - proj, axis=2)
     dist = np.where(inside, dist, np.inf).min(axis=1)
@@ -220,11 +254,16 @@ def _find_start(
     ahead = rel @ v
     lateral = rel - ahead[:, None] * v - (curv * ahead**2)[:, None] * side
     offset = np.linalg.norm(lateral, axis=1)
-    for d in distances:
-        centre = end + v * d + side * curv * d * d
-        hit = (np.linalg.norm(starts - centre, axis=1) <= radius_m) & (ahead > min_ahead_m)
-        hit &= offset <= max_lateral_m
-        if hit.any():
-            best = np.flatnonzero(hit)[np.argmin(offset[hit])]
-            return others[int(best)]
-    return -1
+    eligible = (ahead > min_ahead_m) & (offset <= max_lateral_m)
+    if not eligible.any():
+        return -1
+    # every search distance at once (D, S); the first one with a hit decides
+    d = distances[:, None]
+    centres = end + v * d + side * curv * d * d
+    hits = (np.linalg.norm(starts - centres[:, None, :], axis=2) <= radius_m) & eligible
+    rows = np.flatnonzero(hits.any(axis=1))
+    if rows.size == 0:
+        return -1
+    hit = hits[rows[0]]
+    best = np.flatnonzero(hit)[np.argmin(offset[hit])]
+    return others[int(best)]
