@@ -176,17 +176,27 @@ def _score_stride(count: int, score_points: int) -> int:
 
 
 def _grouped_line_distances2(groups: PointGroups, a: FloatArray, d: FloatArray) -> FloatArray:
-    """(N, K) squared distances of every point to the K lines (B, K, 3) of its own set."""
+    """(N, K) squared distances of every point to the K lines (B, K, 3) of its own set.
+
+    Each (N, K) term is formed in place (the same products and sums, in the same order).
+    """
     mean, c = groups.centred()
     own = groups.owner
     a = a - mean[:, None, :]
     along = -(a * d).sum(axis=2).take(own, axis=0)
-    sq = (c[0] * c[0] + c[1] * c[1] + c[2] * c[2])[:, None] + (a * a).sum(axis=2).take(own, axis=0)
+    sq = (a * a).sum(axis=2).take(own, axis=0)
+    sq += (c[0] * c[0] + c[1] * c[1] + c[2] * c[2])[:, None]
     for j in range(3):
         cj = c[j][:, None]
-        along = along + cj * d[:, :, j].take(own, axis=0)
-        sq = sq - 2.0 * cj * a[:, :, j].take(own, axis=0)
-    out: FloatArray = sq - along * along
+        term = np.ascontiguousarray(d[:, :, j]).take(own, axis=0)
+        term *= cj
+        along += term
+        term = np.ascontiguousarray(a[:, :, j]).take(own, axis=0)
+        term *= 2.0 * cj
+        sq -= term
+    along *= along
+    sq -= along
+    out: FloatArray = sq
     return out
 
 
