@@ -144,17 +144,67 @@ def _fit_sample(
     The best plane is refitted by least squares to its inliers, unless that turns it by more
     than ``refine_max_deg``.
     """
-    take = sub.shape[0]
-    tri = rng.integers(0, take, size=(iterations, 3))
-    a, b, c = sub[tri[:, 0]], sub[tri[:, 1]], sub[tri[:, 2]]
+    tri = rng.integers(0, sub.shape[0], size=(iterations, 3))
+    return _fit_samples(
+        [sub], [tri], inlier_m=inlier_m, max_tilt_deg=max_tilt_deg, refine_max_deg=refine_max_deg
+    )[0]
+
+
+def _fit_samples(
+    subs: list[FloatArray],
+    triples: list[NDArray[np.int64]],
+    *,
+    inlier_m: float,
+    max_tilt_deg: float,
+    refine_max_deg: float,
+) -> list[tuple[FloatArray, float] | None]:
+    """:func:`_fit_sample` of every subsample with its drawn point triples (K, 3).
+
+    The hypotheses of all subsamples are formed at once (the same floats); the scoring and the
+    refit run per subsample.
+    """
+    if not subs:
+        return []
+    normal, offset, level = _hypotheses(subs, triples, max_tilt_deg=max_tilt_deg)
+    return [
+        _best_plane(
+            sub, normal[w], offset[w], level[w], inlier_m=inlier_m, refine_max_deg=refine_max_deg
+        )
+        if level[w].any()
+        else None
+        for w, sub in enumerate(subs)
+    ]
+
+
+def _hypotheses(
+    subs: list[FloatArray], triples: list[NDArray[np.int64]], *, max_tilt_deg: float
+) -> tuple[FloatArray, FloatArray, BoolArray]:
+    """Planes (W, K) through the K point triples of each of the W subsamples: upward unit
+    normals (W, K, 3), offsets (W, K) and which are level within ``max_tilt_deg``."""
+    starts = np.cumsum([0] + [sub.shape[0] for sub in subs[:-1]])
+    pick = np.stack(triples) + starts[:, None, None]
+    points = np.concatenate(subs)
+    a, b, c = points[pick[..., 0]], points[pick[..., 1]], points[pick[..., 2]]
     normal = _cross(b - a, c - a)
-    norm = np.linalg.norm(normal, axis=1)
-    normal = normal / np.maximum(norm, 1e-12)[:, None]
-    normal *= np.where(normal[:, 2:3] < 0, -1.0, 1.0)
-    level = (norm > 1e-9) & (normal[:, 2] >= np.cos(np.radians(max_tilt_deg)))
-    if not level.any():
-        return None
-    offset = np.einsum("ij,ij->i", normal, a)
+    norm = np.linalg.norm(normal, axis=-1)
+    normal = normal / np.maximum(norm, 1e-12)[..., None]
+    normal *= np.where(normal[..., 2:3] < 0, -1.0, 1.0)
+    level = (norm > 1e-9) & (normal[..., 2] >= np.cos(np.radians(max_tilt_deg)))
+    rows = normal.shape[0] * normal.shape[1]
+    offset = np.einsum("ij,ij->i", normal.reshape(rows, 3), a.reshape(rows, 3))
+    return normal, offset.reshape(level.shape), level
+
+
+def _best_plane(
+    sub: FloatArray,
+    normal: FloatArray,
+    offset: FloatArray,
+    level: BoolArray,
+    *,
+    inlier_m: float,
+    refine_max_deg: float,
+) -> tuple[FloatArray, float]:
+    """The level hypothesis (K, 3) with most inliers among ``sub`` (M, 3), refitted."""
     # (hypotheses x points) with the points' coordinates as rows: 4x faster than pj,kj->pk;
     # scored in float32 (rounding 2e-5 m at 100 m against the 0.08 m band), refined in float64
     rows = np.ascontiguousarray(sub.T, dtype=np.float32)
@@ -171,11 +221,12 @@ def _fit_sample(
 
 
 def _cross(u: FloatArray, v: FloatArray) -> FloatArray:
-    """Row-wise cross product of (N, 3) arrays: ``np.cross``'s arithmetic, less overhead."""
+    """Cross product along the last axis of (..., 3) arrays: ``np.cross``'s arithmetic, less
+    overhead."""
     out = np.empty_like(u)
-    out[:, 0] = u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1]
-    out[:, 1] = u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2]
-    out[:, 2] = u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]
+    out[..., 0] = u[..., 1] * v[..., 2] - u[..., 2] * v[..., 1]
+    out[..., 1] = u[..., 2] * v[..., 0] - u[..., 0] * v[..., 2]
+    out[..., 2] = u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
     return out
 
 
@@ -184,7 +235,7 @@ def _least_squares_plane(
 ) -> tuple[FloatArray, float]:
     if points_m.shape[0] < 3:
         return normal, offset
-    centre = points_m.mean(axis=0)
+    centre = np.add.reduce(points_m, axis=0) / points_m.shape[0]  # points_m.mean(axis=0)
     _, _, vt = np.linalg.svd(points_m - centre, full_matrices=False)
     refined = vt[2] * (1.0 if vt[2, 2] >= 0 else -1.0)
     if float(refined @ normal) < np.cos(np.radians(max_turn_deg)):
@@ -235,20 +286,21 @@ def fit_ground(
     normals = np.full((count, 3), np.nan)
     offsets = np.full(count, np.nan)
     min_points = max(min_window_points, int(sparse_share * np.median(sizes[sizes > 0])))
+    fitted, subs, triples = [], [], []
     for w in range(count):
         if sizes[w] < min_points:
             continue
         # the members of window w are order[bounds[w]:bounds[w + 1]]; only the drawn
-        # subsample is gathered (same draws as fit_plane_ransac on the members)
+        # subsample is gathered (same draws, in the same order, as fit_plane_ransac on the
+        # members window by window)
         drawn = rng.choice(int(sizes[w]), size=min(subsample, int(sizes[w])), replace=False)
-        fit = _fit_sample(
-            xyz_m[order[bounds[w] + drawn]],
-            iterations=iterations,
-            inlier_m=inlier_m,
-            max_tilt_deg=max_tilt_deg,
-            refine_max_deg=refine_max_deg,
-            rng=rng,
-        )
+        subs.append(xyz_m[order[bounds[w] + drawn]])
+        triples.append(rng.integers(0, drawn.shape[0], size=(iterations, 3)))
+        fitted.append(w)
+    fits = _fit_samples(
+        subs, triples, inlier_m=inlier_m, max_tilt_deg=max_tilt_deg, refine_max_deg=refine_max_deg
+    )
+    for w, fit in zip(fitted, fits, strict=True):
         if fit is not None:
             normals[w], offsets[w] = fit
     _drop_kinks(normals, offsets, max_deg=kink_deg, neighbours=kink_neighbours)
