@@ -20,9 +20,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
 from lidar2xodr.extraction.linking import vector_norm
-from lidar2xodr.model import FloatArray
+from lidar2xodr.model import FloatArray, IntArray
 
 _UP = (0.0, 0.0, 1.0)  # not tuning: the segment frame's vertical
 
@@ -160,17 +161,16 @@ def absorb_overlapping(
     """
     order = sorted(range(len(chains)), key=lambda k: -len(chains[k]))
     merged: list[list[int]] = []
-    lines: list[_Polyline | None] = []  # that of each merged chain, None below two centres
+    lines: list[_Pieces | None] = []  # that of each merged chain, None below two centres
     for k in order:
         chain = chains[k]
         points = centres_m[chain]
-        for t, target in enumerate(merged):
-            line = lines[t]
-            if line is not None and _on_polyline(points, line, lateral_m):
-                target.extend(chain)
-                target[:] = order_chain(target, centres_m)
-                lines[t] = _polyline(centres_m[target], margin=margin, beyond_m=beyond_m)
-                break
+        t = _first_holding(points, lines, lateral_m)
+        if t >= 0:
+            target = merged[t]
+            target.extend(chain)
+            target[:] = order_chain(target, centres_m)
+            lines[t] = _polyline(centres_m[target], margin=margin, beyond_m=beyond_m)
         else:
             merged.append(list(chain))
             lines.append(
@@ -181,18 +181,20 @@ def absorb_overlapping(
 
 
 @dataclass(frozen=True, slots=True)
-class _Polyline:
-    """Pieces of a centre polyline: starts ``a`` (S, 3), vectors ``seg`` (S, 3), squared
-    lengths ``seg_len2`` (S,) and the overlap range [``lo``, ``hi``] (S,) in piece units."""
+class _Pieces:
+    """Pieces of one or more centre polylines, back to back: starts ``a`` (S, 3), vectors
+    ``seg`` (S, 3), squared lengths ``seg_len2`` (S,), the overlap range [``lo``, ``hi``]
+    (S,) in piece units and the first piece (T,) of each polyline."""
 
     a: FloatArray
     seg: FloatArray
     seg_len2: FloatArray
     lo: FloatArray
     hi: FloatArray
+    first: IntArray
 
 
-def _polyline(line: FloatArray, *, margin: float, beyond_m: float) -> _Polyline:
+def _polyline(line: FloatArray, *, margin: float, beyond_m: float) -> _Pieces:
     """The pieces of a polyline (P >= 2, 3), each overlapped up to ``margin`` of it beyond
     its ends, the first and last piece up to ``beyond_m`` beyond the polyline's ends."""
     a, b = line[:-1], line[1:]
@@ -202,23 +204,47 @@ def _polyline(line: FloatArray, *, margin: float, beyond_m: float) -> _Polyline:
     hi = np.full(seg_len2.shape, 1 + margin)
     lo[0] = -beyond_m / np.sqrt(seg_len2[0])
     hi[-1] = 1 + beyond_m / np.sqrt(seg_len2[-1])
-    return _Polyline(a, seg, seg_len2, lo, hi)
+    return _Pieces(a, seg, seg_len2, lo, hi, np.zeros(1, dtype=np.int64))
 
 
-def _on_polyline(points: FloatArray, line: _Polyline, lateral_m: float) -> bool:
-    """Points overlap the polyline's extent (+ a margin) and all overlapping ones are within
-    ``lateral_m`` of it (points beyond its ends continue it and do not count)."""
-    a, seg = line.a, line.seg
+def _first_holding(points: FloatArray, lines: list[_Pieces | None], lateral_m: float) -> int:
+    """Index of the first polyline that holds the points (:func:`_holds`); -1 for none.
+
+    All polylines are tested at once (their pieces back to back).
+    """
+    held = [t for t, line in enumerate(lines) if line is not None]
+    pieces = [line for line in lines if line is not None]
+    if not pieces:
+        return -1
+    counts = [p.seg_len2.shape[0] for p in pieces]
+    stacked = _Pieces(
+        a=np.concatenate([p.a for p in pieces]),
+        seg=np.concatenate([p.seg for p in pieces]),
+        seg_len2=np.concatenate([p.seg_len2 for p in pieces]),
+        lo=np.concatenate([p.lo for p in pieces]),
+        hi=np.concatenate([p.hi for p in pieces]),
+        first=np.cumsum([0, *counts[:-1]]),
+    )
+    hits = np.flatnonzero(_holds(points, stacked, lateral_m))
+    return held[int(hits[0])] if hits.size else -1
+
+
+def _holds(points: FloatArray, pieces: _Pieces, lateral_m: float) -> NDArray[np.bool_]:
+    """Per polyline (T,): the points overlap its extent (+ a margin) and all overlapping ones
+    are within ``lateral_m`` of it (points beyond its ends continue it and do not count)."""
+    a, seg = pieces.a, pieces.seg
     rel = points[:, None, :] - a[None, :, :]
-    u = np.einsum("pij,ij->pi", rel, seg) / line.seg_len2
-    inside = (u >= line.lo) & (u <= line.hi)
+    u = np.einsum("pij,ij->pi", rel, seg) / pieces.seg_len2
+    inside = (u >= pieces.lo) & (u <= pieces.hi)
     if not inside.any():
-        return False
+        return np.zeros(pieces.first.shape[0], dtype=bool)
     proj = a[None] + u[..., None] * seg[None]  # extended line: lateral distance only
     dist = np.linalg.norm(points[:, None, :] - proj, axis=2)
-    dist = np.where(inside, dist, np.inf).min(axis=1)
-    within = np.isfinite(dist)
-    return bool(within.any() and np.all(dist[within] <= lateral_m))
+    nearest = np.minimum.reduceat(np.where(inside, dist, np.inf), pieces.first, axis=1)
+    within = np.isfinite(nearest)
+    too_far = within & ~(nearest <= lateral_m)
+    out: NDArray[np.bool_] = np.asarray(within.any(axis=0) & ~too_far.any(axis=0))
+    return out
 
 
 def _find_start(
