@@ -153,12 +153,12 @@ def ransac_directions(
     d = d / np.maximum(length, 1e-12)[..., None]
     stride = [_score_stride(points[k].shape[0], score_points) for k in big]
     sample = PointGroups.of([points[k][::step] for k, step in zip(big, stride, strict=True)])
-    inside = _grouped_line_distances2(sample, a, d) < inlier_m**2
-    score = np.add.reduceat(inside.astype(np.int64), sample.starts, axis=0)
+    inside = _grouped_line_distances2(sample, a, d) < inlier_m**2  # (K, N)
+    score = np.add.reduceat(inside.astype(np.int64), sample.starts, axis=1).T
     score[length < 1e-6] = -1
     best = np.argmax(score, axis=1)
     rows = np.arange(len(big))
-    keep = inside[np.arange(inside.shape[0]), best.take(sample.owner)]
+    keep = inside[best.take(sample.owner), np.arange(inside.shape[1])]
     counts = np.bincount(sample.owner[keep], minlength=len(big))
     chosen = orient_rows(d[rows, best])
     refine = np.flatnonzero(counts >= 3)
@@ -176,23 +176,23 @@ def _score_stride(count: int, score_points: int) -> int:
 
 
 def _grouped_line_distances2(groups: PointGroups, a: FloatArray, d: FloatArray) -> FloatArray:
-    """(N, K) squared distances of every point to the K lines (B, K, 3) of its own set.
+    """(K, N) squared distances of every point to the K lines (B, K, 3) of its own set.
 
-    Each (N, K) term is formed in place (the same products and sums, in the same order).
+    Hypotheses as rows (the points' long axis innermost) and each term formed in place: the
+    same products and sums in the same order, a fifth faster than (N, K).
     """
     mean, c = groups.centred()
-    own = groups.owner
+    n = groups.counts
     a = a - mean[:, None, :]
-    along = -(a * d).sum(axis=2).take(own, axis=0)
-    sq = (a * a).sum(axis=2).take(own, axis=0)
-    sq += (c[0] * c[0] + c[1] * c[1] + c[2] * c[2])[:, None]
+    along = np.repeat(-(a * d).sum(axis=2).T, n, axis=1)
+    sq = np.repeat((a * a).sum(axis=2).T, n, axis=1)
+    sq += c[0] * c[0] + c[1] * c[1] + c[2] * c[2]
     for j in range(3):
-        cj = c[j][:, None]
-        term = np.ascontiguousarray(d[:, :, j]).take(own, axis=0)
-        term *= cj
+        term = np.repeat(d[:, :, j].T, n, axis=1)
+        term *= c[j]
         along += term
-        term = np.ascontiguousarray(a[:, :, j]).take(own, axis=0)
-        term *= 2.0 * cj
+        term = np.repeat(a[:, :, j].T, n, axis=1)
+        term *= 2.0 * c[j]
         sq -= term
     along *= along
     sq -= along
