@@ -231,10 +231,12 @@ def consensus_directions(
     tree = cKDTree(centres_m[long])
     long_dirs = directions[long] * np.minimum(lengths_m[long], weight_max_m)[:, None]
     nearest = min(nearest, int(long.sum()))
-    for i in np.flatnonzero(~long):
-        near = tree.query_ball_point(centres_m[i], radius_m)
-        if not near:  # no long marking around: the few nearest ones, however far
-            near = np.atleast_1d(tree.query(centres_m[i], k=nearest)[1]).tolist()
+    short = np.flatnonzero(~long)
+    # one query for all; unsorted, each list is that of a single-point query
+    found = tree.query_ball_point(centres_m[short], radius_m, return_sorted=False)
+    for i, around in zip(short.tolist(), found, strict=True):
+        # no long marking around: the few nearest ones, however far
+        near = around or np.atleast_1d(tree.query(centres_m[i], k=nearest)[1]).tolist()
         out[i] = orient(long_dirs[near].sum(axis=0))
     return out
 
