@@ -245,7 +245,9 @@ def lateral_offset(origin_m: FloatArray, direction: FloatArray, points_m: FloatA
     """Distance (N,) of points from the line ``origin + t·direction`` (3D)."""
     rel = points_m - origin_m
     along = rel @ direction
-    out: FloatArray = np.linalg.norm(rel - along[:, None] * direction, axis=1)
+    off = rel - along[:, None] * direction
+    # np.linalg.norm(off, axis=1) by its own arithmetic, without its per-call overhead
+    out: FloatArray = np.sqrt(np.add.reduce(off * off, axis=1))
     return out
 
 
@@ -346,17 +348,19 @@ def _search(
             continue
         found = np.array(free, dtype=np.int64)
         ahead = (centres_m[found] - centres_m[i]) @ v
-        found = found[ahead > min_ahead_m]
-        ahead = ahead[ahead > min_ahead_m]
-        if found.size:
-            offsets = lateral_offset(centres_m[i], v, centres_m[found])
-            near = offsets <= max_lateral_m
-            found, ahead, offsets = found[near], ahead[near], offsets[near]
-        if found.size:
-            close = offsets <= lateral_m
-            if close.any():
-                return int(found[close][np.argmin(ahead[close])])
-            return int(found[np.argmin(offsets)])
+        forward = ahead > min_ahead_m
+        if not forward.any():
+            continue
+        found, ahead = found[forward], ahead[forward]
+        offsets = lateral_offset(centres_m[i], v, centres_m[found])
+        near = offsets <= max_lateral_m
+        if not near.any():
+            continue
+        found, ahead, offsets = found[near], ahead[near], offsets[near]
+        close = offsets <= lateral_m
+        if close.any():
+            return int(found[close][np.argmin(ahead[close])])
+        return int(found[np.argmin(offsets)])
     return -1
 
 
