@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from lidar2xodr.config import ExtractionConfig
-from lidar2xodr.extraction.refinement import refine_chains
+from lidar2xodr.extraction.refinement import absorb_overlapping, refine_chains
 
 PARAMS = ExtractionConfig()
 
@@ -53,3 +53,23 @@ def test_overlapping_fragments_of_one_line_are_absorbed() -> None:
     chains = [list(range(0, x.size, 2)), list(range(1, x.size, 2))]
     fused = _refine(chains, line)
     assert fused == [list(range(x.size))]
+
+
+def test_a_fragment_is_absorbed_by_the_line_it_lies_on_only() -> None:
+    x = np.arange(0.0, 100.0, 6.0)
+    lines = [np.stack([x, np.full_like(x, y), 0 * x], axis=1) for y in (3.75, 0.0, -3.75)]
+    fragment = np.stack([x[3:6] + 3.0, np.full(3, 0.1), np.zeros(3)], axis=1)  # middle line
+    stray = np.array([[50.0, 1.9, 0.0], [56.0, 1.9, 0.0]])  # between two lines
+    centres = np.concatenate([*lines, fragment, stray])
+    n = x.size
+    chains = [list(range(k * n, (k + 1) * n)) for k in range(3)]
+    chains += [[3 * n, 3 * n + 1, 3 * n + 2], [3 * n + 3, 3 * n + 4]]
+    fused = absorb_overlapping(
+        chains=chains,
+        centres_m=centres,
+        lateral_m=0.4,
+        margin=PARAMS.absorb_margin,
+        beyond_m=PARAMS.absorb_beyond_m,
+    )
+    expected = [chains[0], chains[1] + chains[3], chains[2], chains[4]]
+    assert sorted(sorted(c) for c in fused) == sorted(expected)
