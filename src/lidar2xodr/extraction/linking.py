@@ -130,7 +130,7 @@ def ransac_directions(
     """:func:`fit_line_ransac` (M, 3) of every point set, batched over the sets.
 
     Same draws and scoring sample as one call per set in order; the scoring of all sets is
-    one (sampled points x hypotheses) array, the inlier refinement one stacked
+    one (hypotheses x sampled points) array, the inlier refinement one stacked
     eigen-decomposition.
     """
     out = np.zeros((len(points), 3))
