@@ -202,7 +202,16 @@ def _speed(mono: FloatArray, t: FloatArray) -> FloatArray:
     """|dx/dt| of pieces ``mono`` (M, 4, D) at t (M, T) -> (M, T)."""
     d1, d2, d3 = mono[:, 1, None, :], 2 * mono[:, 2, None, :], 3 * mono[:, 3, None, :]
     tt = t[..., None]
-    return np.asarray(np.linalg.norm(d1 + tt * (d2 + tt * d3), axis=-1))
+    return _norm_last(d1 + tt * (d2 + tt * d3))
+
+
+def _norm_last(v: FloatArray) -> FloatArray:
+    """``np.linalg.norm(v, axis=-1)``: for plane points (D = 2) by its own two products and
+    one sum, the same floats without the reduction machinery (a million rows per 100 km)."""
+    if v.shape[-1] != 2:
+        return np.asarray(np.linalg.norm(v, axis=-1))
+    x, y = v[..., 0], v[..., 1]
+    return np.asarray(np.sqrt(x * x + y * y))
 
 
 def piece_arcs(spline: Spline) -> FloatArray:
@@ -274,7 +283,7 @@ def project(spline: Spline, xy: FloatArray, q0: FloatArray) -> Projection:
     for block in blocks(len(q)):
         diff = xy[block] - hermite_eval(spline, q[block])
         tangent = hermite_eval(spline, q[block], 1)
-        unit = tangent / np.linalg.norm(tangent, axis=1, keepdims=True)
+        unit = tangent / _norm_last(tangent)[:, None]
         lateral[block] = unit[:, 0] * diff[:, 1] - unit[:, 1] * diff[:, 0]
         distance[block] = np.hypot(diff[:, 0], diff[:, 1])
     return Projection(q, lateral, distance)
