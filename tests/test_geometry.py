@@ -12,7 +12,9 @@ from hypothesis import strategies as st
 from scipy.integrate import quad
 
 from lidar2xodr.geometry import (
+    blocks,
     eval_cubics,
+    for_blocks,
     lane_borders_t,
     lane_section_at,
     paramPoly3_arc_length,
@@ -281,3 +283,34 @@ def test_end_tangent_of_a_noisy_arc_is_its_tangent_not_a_chord() -> None:
     assert end_tangent(arc[:3], at_end=True, length_m=20.0) == pytest.approx(
         end_direction(arc[:3], at_end=True, points=2)
     )
+
+
+def test_for_blocks_does_every_block_once_and_raises_a_blocks_error() -> None:
+    """Issue 18: blocks of per-point work on threads; every row written once, by its block,
+    and an error inside one block is the caller's."""
+    count = 5 * 32768 + 17  # five full blocks of geometry._POINT_BLOCK and a short one
+    seen = np.zeros(count, dtype=np.int64)
+
+    def mark(block: slice) -> None:
+        seen[block] += 1
+
+    for_blocks(count, mark)
+    assert len(blocks(count)) == 6
+    np.testing.assert_array_equal(seen, 1)
+
+    def fail(block: slice) -> None:
+        if block.start:
+            raise ValueError(f"block at {block.start}")
+
+    with pytest.raises(ValueError, match="block at"):
+        for_blocks(count, fail)
+
+
+def test_cubics_on_many_blocks_equal_one_block() -> None:
+    """The piecewise cubics of a long array, evaluated block by block on threads, are the
+    floats of small calls (each point's value is its own)."""
+    records = [Cubic(10.0 * k, 0.1 * k, 0.01, -1e-4 * k, 1e-6) for k in range(50)]
+    s = np.random.default_rng(3).uniform(-5.0, 505.0, 100_000)
+    whole = eval_cubics(records, s)
+    pieces = np.concatenate([eval_cubics(records, part) for part in np.array_split(s, 400)])
+    np.testing.assert_array_equal(whole, pieces)

@@ -17,7 +17,9 @@ Conventions (ASAM OpenDRIVE 1.7, chapters 7-9):
 from __future__ import annotations
 
 import functools
-from collections.abc import Sequence
+import os
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -48,6 +50,23 @@ _POINT_BLOCK = 32768
 def blocks(count: int) -> list[slice]:
     """Consecutive slices of at most ``_POINT_BLOCK`` of ``count`` points."""
     return [slice(lo, lo + _POINT_BLOCK) for lo in range(0, count, _POINT_BLOCK)]
+
+
+def for_blocks(count: int, work: Callable[[slice], None]) -> None:
+    """``work`` on each of the :func:`blocks` of ``count`` points, on a thread per core
+    when there are several blocks (issue 18 item 2: the export of a long chain runs alone,
+    the workers done). For per-point work only: each block writes its own rows, so the
+    floats are the same however the blocks are shared out, and numpy releases the GIL
+    while it computes a block's arrays."""
+    parts = blocks(count)
+    threads = min(len(parts), os.cpu_count() or 1)
+    if threads < 2:
+        for part in parts:
+            work(part)
+        return
+    with ThreadPoolExecutor(threads, thread_name_prefix="blocks") as pool:
+        for _ in pool.map(work, parts):  # re-raises a block's exception
+            pass
 
 
 _SPIRAL_PANEL_RAD = 0.2  # heading change per quadrature panel of a spiral
@@ -262,13 +281,16 @@ def eval_cubics(records: Sequence[Cubic], s_m: ArrayLike, *, derivative: int = 0
         table = table[:, 1:] * np.arange(1, table.shape[1])
     flat = s.reshape(-1)
     out = np.zeros(len(flat))
-    for block in blocks(len(flat)):
+
+    def evaluate(block: slice) -> None:
         index = np.clip(np.searchsorted(starts, flat[block], side="right") - 1, 0, len(records) - 1)
         coeffs, ds = table[index], flat[block] - starts[index]
         value = np.zeros(len(ds))
         for col in range(coeffs.shape[1] - 1, -1, -1):
             value = value * ds + coeffs[:, col]
         out[block] = value
+
+    for_blocks(len(flat), evaluate)
     return out.reshape(s.shape)
 
 

@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 from scipy.linalg import solveh_banded
 from scipy.optimize import isotonic_regression
 
-from lidar2xodr.geometry import blocks
+from lidar2xodr.geometry import blocks, for_blocks
 from lidar2xodr.model import FloatArray, IntArray
 
 # Numerical constants, not tuning (not in ExportConfig): the band width that the matrix
@@ -235,12 +235,15 @@ def arc_at(spline: Spline, q: FloatArray, knot_arc_m: FloatArray) -> FloatArray:
     """Arc length of the spline from its start to ``q`` (``knot_arc_m``: (K+1,) at knots)."""
     mono = monomials(spline)
     out = np.empty(len(q))
-    for block in blocks(len(q)):
+
+    def arcs(block: slice) -> None:
         k, _, t = locate(spline.knots, q[block])
         nodes = t[:, None] * (1 + _GL_NODES) / 2
         # a row-wise sum, not BLAS: a row's result must not depend on the block's size
         quadrature = (_speed(mono[k], nodes) * _GL_WEIGHTS).sum(axis=1)
         out[block] = knot_arc_m[k] + quadrature * t / 2
+
+    for_blocks(len(q), arcs)
     return out
 
 
@@ -275,17 +278,23 @@ def project(spline: Spline, xy: FloatArray, q0: FloatArray) -> Projection:
     length re-parametrisation diverge.
     """
     q = np.clip(q0, spline.knots[0], spline.knots[-1])
-    for block in blocks(len(q)):
+
+    def feet(block: slice) -> None:
         q[block] = _newton(spline, xy[block], q[block])
+
+    for_blocks(len(q), feet)
     if bool(np.any(q[1:] < q[:-1])):
         q = np.asarray(isotonic_regression(q).x, dtype=np.float64)
     lateral, distance = np.empty(len(q)), np.empty(len(q))
-    for block in blocks(len(q)):
+
+    def residuals(block: slice) -> None:
         diff = xy[block] - hermite_eval(spline, q[block])
         tangent = hermite_eval(spline, q[block], 1)
         unit = tangent / _norm_last(tangent)[:, None]
         lateral[block] = unit[:, 0] * diff[:, 1] - unit[:, 1] * diff[:, 0]
         distance[block] = np.hypot(diff[:, 0], diff[:, 1])
+
+    for_blocks(len(q), residuals)
     return Projection(q, lateral, distance)
 
 

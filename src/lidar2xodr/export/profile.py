@@ -17,7 +17,7 @@ from numpy.typing import ArrayLike
 from scipy.spatial import cKDTree
 
 from lidar2xodr.export.hermite import Normal, Spline, basis, monomials
-from lidar2xodr.geometry import blocks, sample_geometry
+from lidar2xodr.geometry import blocks, for_blocks, sample_geometry
 from lidar2xodr.model import FloatArray
 from lidar2xodr.model.opendrive import Cubic, ParamPoly3, PlanGeometry
 
@@ -146,8 +146,11 @@ def project_to_plan(
     x, y, _ = sample_sorted(geometries, dense_s)
     tree = cKDTree(np.stack([x, y], axis=1))
     s_out, t_out = np.empty(len(pts)), np.empty(len(pts))
-    for block in blocks(len(pts)):
+
+    def project(block: slice) -> None:
         s_out[block], t_out[block] = _project_block(geometries, length_m, pts[block], tree, dense_s)
+
+    for_blocks(len(pts), project)
     return s_out, t_out
 
 
