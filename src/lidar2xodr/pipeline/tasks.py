@@ -18,7 +18,7 @@ from dataclasses import replace
 from lidar2xodr.model import SegmentResult, SegmentStatus
 from lidar2xodr.pipeline import stages
 from lidar2xodr.pipeline.executor import SegmentOutcome
-from lidar2xodr.reconcile import neighbours_of, usable
+from lidar2xodr.reconcile import all_neighbours, neighbours_of, usable
 from lidar2xodr.segmentation.segments import trim_to_part
 from lidar2xodr.segmentation.workspace import Workspace
 
@@ -91,14 +91,14 @@ def second_pass_inputs(workspace: Workspace, segment_ids: Sequence[str]) -> dict
             results[segment_id] = workspace.result_digest(segment_id)
         return results[segment_id]
 
+    around = all_neighbours(ids, edges)
     digests = {}
     for segment_id in segment_ids:
         reads = {
             "own": result_of(segment_id),
             "shift": shifts.get(segment_id),
             "neighbours": [
-                [other, shifts.get(other), result_of(other)]
-                for other in neighbours_of(segment_id, ids, edges)
+                [other, shifts.get(other), result_of(other)] for other in around[segment_id]
             ],
         }
         text = json.dumps(reads, sort_keys=True)

@@ -20,12 +20,12 @@ import numpy as np
 
 from lidar2xodr.model import OsmEdge, SegmentResult, SegmentStatus
 
-__all__ = ["neighbours_of", "off_by_lane", "second_pass", "usable"]
+__all__ = ["all_neighbours", "neighbours_of", "off_by_lane", "second_pass", "usable"]
 
 
 def neighbours_of(segment_id: str, ids: Sequence[str], edges: Mapping[str, OsmEdge]) -> list[str]:
-    """Segments sharing an OSM node with this one (the graph neighbours), else the segments
-    before and after it in ``ids`` (time order)."""
+    """Segments sharing an OSM node with this one (the graph neighbours, in ``ids`` order),
+    else the segments before and after it in ``ids`` (time order)."""
     nodes = {edges[segment_id].from_node, edges[segment_id].to_node}
     linked = [
         other
@@ -36,6 +36,27 @@ def neighbours_of(segment_id: str, ids: Sequence[str], edges: Mapping[str, OsmEd
         return linked
     k = list(ids).index(segment_id)
     return [ids[i] for i in (k - 1, k + 1) if 0 <= i < len(ids)]
+
+
+def all_neighbours(ids: Sequence[str], edges: Mapping[str, OsmEdge]) -> dict[str, list[str]]:
+    """:func:`neighbours_of` of every segment at once, through the segments at each OSM
+    node: linear in the segments (one call per segment scans them all: 0.3 s for the 932
+    segments of 100 km, quadratic in the drive)."""
+    position = {segment_id: k for k, segment_id in enumerate(ids)}
+    at_node: dict[int, list[str]] = {}
+    for segment_id in ids:
+        for node in {edges[segment_id].from_node, edges[segment_id].to_node}:
+            at_node.setdefault(node, []).append(segment_id)
+    out: dict[str, list[str]] = {}
+    for k, segment_id in enumerate(ids):
+        ends = {edges[segment_id].from_node, edges[segment_id].to_node}
+        linked = {other for node in ends for other in at_node[node] if other != segment_id}
+        out[segment_id] = (
+            sorted(linked, key=position.__getitem__)
+            if linked
+            else [ids[i] for i in (k - 1, k + 1) if 0 <= i < len(ids)]
+        )
+    return out
 
 
 def usable(result: SegmentResult | None) -> TypeGuard[SegmentResult]:
@@ -53,16 +74,14 @@ def second_pass(
     """Segments to extract again with their neighbours, in the order of ``statuses`` (time
     order): failed ones, done ones whose lane assignment was a guess (``ambiguous``), and
     done ones off by ``min_offset_m`` from every neighbour (:func:`off_by_lane`)."""
-    ids = list(edges)
+    around = all_neighbours(list(edges), edges)
     retry = []
     for segment_id, status in statuses.items():
         result = results.get(segment_id)
         if status is SegmentStatus.FAILED:
             retry.append(segment_id)
         elif status is SegmentStatus.DONE and result is not None:
-            neighbours = [
-                r for o in neighbours_of(segment_id, ids, edges) if usable(r := results[o])
-            ]
+            neighbours = [r for o in around[segment_id] if usable(r := results[o])]
             if int(result.quality.get("ambiguous", 0) or 0) or off_by_lane(
                 result, neighbours, min_offset_m=min_offset_m
             ):
