@@ -578,9 +578,9 @@ def _remove(at: _Location, name: str, *, recursive: bool = False) -> None:
 def _remove_folder(at: _Location, name: str) -> None:
     """Delete a workspace folder. A local one is moved aside (one rename: the name is free
     at once) and deleted by a thread while the run goes on: deleting the segments of a
-    4 km drive took 0.36 s, of a 100 km drive several seconds, at the start of every
-    rebuild. The interpreter waits for the thread before it exits; a folder left aside by
-    a killed run is deleted with the next one's."""
+    4 km drive (250 MB) took 0.36 s at the start of every rebuild, and a 100 km drive has
+    6 GB of them. The interpreter waits for the thread before it exits; a folder left
+    aside by a killed run is deleted with the next one's."""
     if at.local is None:
         _remove(at, name, recursive=True)
         return
