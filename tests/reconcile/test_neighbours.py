@@ -10,10 +10,10 @@ from lidar2xodr.reconcile import all_neighbours, neighbours_of
 
 
 @pytest.mark.parametrize("seed", range(8))
-def test_all_neighbours_equal_one_segment_at_a_time(seed: int) -> None:
-    """Issue 18: the neighbours of every segment through an index of the OSM nodes, the
-    same lists in the same order as :func:`neighbours_of` scanning all segments (shared
-    nodes, a node shared by three, loops, segments with no neighbour on the graph)."""
+def test_neighbours_share_an_osm_node_else_are_next_in_time(seed: int) -> None:
+    """Issue 18: the neighbours of every segment at once, through an index of the OSM nodes:
+    the segments sharing a node with it in ``ids`` order (a node shared by three, loops),
+    else those before and after it in ``ids``; one segment alone gives the same list."""
     rng = np.random.default_rng(seed)
     count = int(rng.integers(1, 40))
     nodes = rng.integers(0, count, size=(count, 2))  # few nodes: many shared, some loops
@@ -24,5 +24,10 @@ def test_all_neighbours_equal_one_segment_at_a_time(seed: int) -> None:
         for k, (a, b) in enumerate(nodes)
     }
     ids = [f"s{k}" for k in rng.permutation(count)]
+    ends = {s: {edges[s].from_node, edges[s].to_node} for s in ids}
     together = all_neighbours(ids, edges)
-    assert together == {s: neighbours_of(s, ids, edges) for s in ids}
+    for k, segment_id in enumerate(ids):
+        linked = [o for o in ids if o != segment_id and ends[o] & ends[segment_id]]
+        beside = [ids[i] for i in (k - 1, k + 1) if 0 <= i < count]
+        assert together[segment_id] == (linked or beside)
+        assert neighbours_of(segment_id, ids, edges) == together[segment_id]

@@ -25,23 +25,15 @@ __all__ = ["all_neighbours", "neighbours_of", "off_by_lane", "second_pass", "usa
 
 def neighbours_of(segment_id: str, ids: Sequence[str], edges: Mapping[str, OsmEdge]) -> list[str]:
     """Segments sharing an OSM node with this one (the graph neighbours, in ``ids`` order),
-    else the segments before and after it in ``ids`` (time order)."""
-    nodes = {edges[segment_id].from_node, edges[segment_id].to_node}
-    linked = [
-        other
-        for other in ids
-        if other != segment_id and {edges[other].from_node, edges[other].to_node} & nodes
-    ]
-    if linked:
-        return linked
-    k = list(ids).index(segment_id)
-    return [ids[i] for i in (k - 1, k + 1) if 0 <= i < len(ids)]
+    else the segments before and after it in ``ids`` (time order); see
+    :func:`all_neighbours` for every segment at once."""
+    return all_neighbours(ids, edges)[segment_id]
 
 
 def all_neighbours(ids: Sequence[str], edges: Mapping[str, OsmEdge]) -> dict[str, list[str]]:
-    """:func:`neighbours_of` of every segment at once, through the segments at each OSM
-    node: linear in the segments (one call per segment scans them all: 0.3 s for the 932
-    segments of 100 km, quadratic in the drive)."""
+    """The neighbours of every segment (:func:`neighbours_of`), through the segments at each
+    OSM node: linear in the segments (a scan of all segments per segment took 0.3 s for the
+    932 segments of 100 km, quadratic in the drive)."""
     position = {segment_id: k for k, segment_id in enumerate(ids)}
     at_node: dict[int, list[str]] = {}
     for segment_id in ids:
