@@ -109,15 +109,3 @@ def test_window_index_equals_clipped_searchsorted_at_the_edges() -> None:
         )
         expected = np.clip(np.searchsorted(edges, along, side="right") - 1, 0, count - 1)
         np.testing.assert_array_equal(window_index(along, edges), expected)
-
-
-def test_median_rows_is_numpys_median_bit_for_bit() -> None:
-    from lidar2xodr.extraction.ground import _median_rows
-
-    rng = np.random.default_rng(0)
-    for count in range(1, 6):
-        for _ in range(200):
-            rows = rng.normal(size=(count, 3))
-            rows[rng.random(rows.shape) < 0.2] = rng.choice([0.0, -0.0, np.nan, np.inf, 1.0])
-            want = np.median(rows, axis=0)
-            assert _median_rows(rows).tobytes() == want.tobytes()

@@ -337,25 +337,11 @@ def _drop_kinks(
         near = [k for k in window if 0 <= k < offsets.size and fitted[k] and k != w]
         if len(near) < 2:  # one neighbour is no neighbourhood to compare with
             continue
-        median = _median_rows(normals[near])
+        median = np.median(normals[near], axis=0)
         median /= np.linalg.norm(median)
         if float(normals[w] @ median) < min_cos:
             bad.append(w)
     offsets[bad] = np.nan
-
-
-def _median_rows(rows: FloatArray) -> FloatArray:
-    """``np.median(rows, axis=0)`` of (N >= 1, 3) rows by its own steps (the same partition,
-    mean of the middle rows and NaN check), without its overhead (a few rows per window)."""
-    count = rows.shape[0]
-    half = count // 2
-    kth = [half - 1, half, -1] if count % 2 == 0 else [half, -1]
-    part = np.partition(rows, kth, axis=0)
-    middle = part[half - 1 : half + 1] if count % 2 == 0 else part[half : half + 1]
-    out: FloatArray = np.add.reduce(middle, axis=0) / middle.shape[0]
-    last = part[-1]
-    np.copyto(out, last, where=np.isnan(last))
-    return out
 
 
 def ground_mask(*, xyz_m: FloatArray, planes: GroundPlanes, inlier_m: float) -> BoolArray:
