@@ -27,13 +27,13 @@ import time
 from pathlib import Path
 from typing import Any
 
-from commit import head_commit
+from commit import build_env, head_commit
 
 HERE = Path(__file__).resolve().parent
 
 #: runs ``build`` in this process and prints its peak memory (self and waited-for workers)
 _CHILD = """
-import resource, sys
+import gc, resource, sys
 from lidar2xodr.cli import main
 try:
     main(sys.argv[1:], standalone_mode=False)
@@ -41,6 +41,7 @@ finally:
     peak = max(resource.getrusage(who).ru_maxrss for who in
                (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN))
     print("PEAK_KB", peak, file=sys.stderr)
+    gc.freeze()  # as the lidar2xodr command ends (cli.run)
 """
 
 
@@ -84,6 +85,7 @@ def _build(sim: Path, jobs: int) -> dict[str, Any]:
         capture_output=True,
         text=True,
         check=False,
+        env=build_env(),
     )
     wall_s = time.perf_counter() - start
     cpu_s = _busy_s() - busy

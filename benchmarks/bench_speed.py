@@ -24,7 +24,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from commit import head_commit
+from commit import build_env, head_commit
 
 HERE = Path(__file__).resolve().parent
 
@@ -38,9 +38,7 @@ def _simulate(sensor: str, length_km: float, out: Path) -> None:
 
 
 def _build(sim: Path, jobs: int, src: Path | None) -> dict[str, Any]:
-    env = dict(os.environ)
-    if src is not None:
-        env["PYTHONPATH"] = str(src)
+    env = build_env(src)
     args = [sys.executable, "-m", "lidar2xodr", "-q", "build", str(sim / "drive")]
     args += ["--osm", str(sim / "map.osm"), "--out", str(sim / "map.xodr")]
     args += ["--workspace", str(sim / "ws"), "--force", "--jobs", str(jobs)]

@@ -497,4 +497,19 @@ def test_the_fork_server_the_cli_starts_early_imports_what_the_pools_would() -> 
     from lidar2xodr.cli import FORK_SERVER_PRELOAD
     from lidar2xodr.pipeline import WORKER_MODULES, executor
 
-    assert (executor.__name__, *WORKER_MODULES) == FORK_SERVER_PRELOAD
+    assert (executor.__name__, *WORKER_MODULES, executor.FREEZE_MODULE) == FORK_SERVER_PRELOAD
+
+
+def test_workers_are_forked_with_the_servers_imports_frozen() -> None:
+    """Issue 18: the fork server freezes what it imported out of the garbage collector
+    before it forks a worker (``gc.freeze``), so the worker's collections skip it."""
+    import gc
+    from concurrent.futures import ProcessPoolExecutor
+
+    from lidar2xodr.pipeline import WORKER_MODULES, executor
+
+    context = executor._workers_context(WORKER_MODULES)
+    if context.get_start_method() != "forkserver":
+        pytest.skip("no fork server on this platform")
+    with ProcessPoolExecutor(1, mp_context=context) as pool:
+        assert pool.submit(gc.get_freeze_count).result() > 10_000

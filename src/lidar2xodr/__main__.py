@@ -1,5 +1,5 @@
 """``python -m lidar2xodr``: the command line (:mod:`lidar2xodr.cli`)."""
 
-from lidar2xodr.cli import main
+from lidar2xodr.cli import run
 
-main()
+run()

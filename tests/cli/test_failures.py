@@ -144,3 +144,23 @@ def test_a_drive_without_an_object_list_gives_the_ego_alone(
     assert f"{bag}: no object list topic: the scenario holds the ego alone" in caplog.text
     names = [o.get("name") for o in etree.parse(str(xosc)).getroot().iter("ScenarioObject")]
     assert names == ["ego"]
+
+
+@pytest.mark.parametrize(("args", "code"), [(["--version"], 0), (["export", "/nowhere"], 2)])
+def test_the_command_exits_with_its_code_its_objects_frozen(
+    monkeypatch: pytest.MonkeyPatch, args: list[str], code: int
+) -> None:
+    """Issue 18: the console command (``run``) exits as ``main`` does, with the process's
+    objects frozen out of the garbage collector's last walk over them (``gc.freeze``)."""
+    import gc
+
+    from lidar2xodr.cli import run
+
+    monkeypatch.setattr("sys.argv", ["lidar2xodr", *args])
+    try:
+        with pytest.raises(SystemExit) as done:
+            run()
+        assert done.value.code == code
+        assert gc.get_freeze_count() > 0
+    finally:
+        gc.unfreeze()

@@ -8,8 +8,11 @@ shows the traceback instead. The folder an output goes into is created (``--out 
 
 from __future__ import annotations
 
+import gc
 import logging
 import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -73,6 +76,30 @@ def main(ctx: click.Context, debug: bool, quiet: bool) -> None:
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
     for noisy in ("distributed", "matplotlib", "PIL", "fsspec", "asyncio", "tornado"):
         logging.getLogger(noisy).setLevel(max(level, logging.WARNING))
+
+
+def run() -> None:
+    """The ``lidar2xodr`` command: :func:`main`, whose process then ends without the cyclic
+    garbage collector walking every imported module's objects once more (``gc.freeze``):
+    that teardown of numpy, scipy, pyproj and the rest took 0.3-0.4 s after the map was
+    written (issue 18). Exit handlers, threads and open files end as at any exit."""
+    try:
+        main()
+    finally:
+        gc.freeze()
+
+
+@contextmanager
+def _frozen_imports() -> Iterator[None]:
+    """The objects of the modules imported so far left out of the cyclic garbage collector
+    while a build or a segmentation runs (``gc.freeze``, undone at its end): each full
+    collection walked all 90 000 of them again, 0.1 s of the conducting process in a 4 km
+    build (issue 18)."""
+    gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
 
 
 def _os_error_text(err: OSError) -> str:
@@ -253,7 +280,7 @@ def segment_cmd(
     from lidar2xodr.config import load_config, names_a_profile, with_poses
     from lidar2xodr.pipeline import segment_drive
 
-    with _progress() as progress:
+    with _frozen_imports(), _progress() as progress:
         store = segment_drive(
             bags,
             osm_path,
@@ -350,7 +377,7 @@ def build_cmd(
     from lidar2xodr.config import load_config, names_a_profile, with_poses
     from lidar2xodr.pipeline import build
 
-    with _progress() as progress:
+    with _frozen_imports(), _progress() as progress:
         stats = build(
             bags,
             osm_path,
@@ -391,6 +418,7 @@ FORK_SERVER_PRELOAD = (
     "lidar2xodr.pipeline.executor",
     "lidar2xodr.pipeline.tasks",
     "lidar2xodr.extraction",
+    "lidar2xodr.pipeline.freeze",
 )
 
 

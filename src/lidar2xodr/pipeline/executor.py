@@ -38,6 +38,8 @@ log = logging.getLogger(__name__)
 #: ``progress(stage, done, total)``: called as work advances (the CLI draws a bar).
 Progress = Callable[[str, float, float], None]
 
+#: imported last by the fork server: freezes the server's imports out of the garbage collector
+FREEZE_MODULE = "lidar2xodr.pipeline.freeze"
 #: Statuses a resumed run does not redo (``force`` redoes them).
 FINISHED = frozenset({SegmentStatus.DONE, SegmentStatus.FLAGGED, SegmentStatus.MANUAL})
 #: the manifest is written at most this often while outcomes arrive (s): once per outcome,
@@ -180,7 +182,7 @@ def _workers_context(warm: Sequence[str]) -> BaseContext:
     context = get_context("forkserver")
     # never empty: only then does the server get this process's sys.path; no effect once
     # the server runs (it serves every pool of this process)
-    context.set_forkserver_preload([__name__, *warm])
+    context.set_forkserver_preload([__name__, *warm, FREEZE_MODULE])
     return context
 
 
