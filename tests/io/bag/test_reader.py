@@ -16,6 +16,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from lidar2xodr.errors import BagError
 from lidar2xodr.io.bag import DriveReader, decode_pointcloud2
+from lidar2xodr.io.bag.typestore import DefaultTypesError
 from lidar2xodr.io.bag_writer import BagWriter
 from lidar2xodr.model import LidarFrame, Transform
 
@@ -534,13 +535,48 @@ def test_a_bug_in_our_code_is_not_reported_as_an_unreadable_bag(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """Issue 19 item 7: only format errors become "not a readable bag"; ours stay bugs."""
-    path = tmp_path / "drive"
-    with BagWriter(path) as w:
-        w.write_fix(T0_NS, 48.0, 9.0, 0.0, 0.1)
+    path = _without_definitions(tmp_path / "drive")
 
     def broken(*, ros1: bool) -> Any:
         raise KeyError("a bug of ours")
 
-    monkeypatch.setattr("lidar2xodr.io.bag.storage.make_typestore", broken)
-    with pytest.raises(KeyError, match="a bug of ours"):
+    monkeypatch.setattr("lidar2xodr.io.bag.typestore.make_typestore", broken)
+    with pytest.raises(DefaultTypesError) as raised:
         DriveReader([path], require_lidar=False)
+    assert isinstance(raised.value.__cause__, KeyError)
+
+
+def _without_definitions(path: Path) -> Path:
+    """A ROS 2 sqlite3 bag of three fixes without message definitions, as bags older than
+    Iron are."""
+    import sqlite3
+
+    with BagWriter(path) as w:
+        for k in range(3):
+            w.write_fix(T0_NS + k * 10**8, 48.0, 9.0 + k * 1e-5, 0.0, 0.1)
+    with sqlite3.connect(next(path.glob("*.db3"))) as db:
+        db.execute("DELETE FROM message_definitions")
+    return path
+
+
+def test_a_bag_without_definitions_is_read_with_the_bundled_ones(tmp_path: Path) -> None:
+    path = _without_definitions(tmp_path / "drive")
+    with DriveReader([path], require_lidar=False) as reader:
+        trajectory = reader.read_trajectory()
+    np.testing.assert_allclose(trajectory.lon_deg, [9.0, 9.00001, 9.00002])
+
+
+def test_a_bag_with_its_definitions_is_read_without_the_default_store(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Issue 18: the default store (0.14 s to build) only for a bag without definitions."""
+    path = tmp_path / "drive"
+    with BagWriter(path) as w:
+        w.write_fix(T0_NS, 48.0, 9.0, 0.0, 0.1)
+
+    def unused(*, ros1: bool) -> Any:
+        raise AssertionError("the default store was built")
+
+    monkeypatch.setattr("lidar2xodr.io.bag.typestore.make_typestore", unused)
+    with DriveReader([path], require_lidar=False) as reader:
+        assert len(reader.read_trajectory()) == 1

@@ -8,6 +8,7 @@ import sqlite3
 import struct
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING, cast
 
 import apsw
 from rosbags.highlevel import AnyReader, AnyReaderError
@@ -22,7 +23,10 @@ else:
     from backports.zstd import ZstdError
 
 from lidar2xodr.errors import BagError
-from lidar2xodr.io.bag.typestore import make_typestore
+from lidar2xodr.io.bag.typestore import DefaultTypes
+
+if TYPE_CHECKING:
+    from rosbags.typesys.store import Typestore
 
 log = logging.getLogger(__name__)
 
@@ -95,7 +99,7 @@ def open_any_reader(paths: tuple[Path, ...], name: str) -> AnyReader:
     if len(set(storages)) < len(storages):
         msg = f"{name}: a bag is given twice"
         raise BagError(msg)
-    typestore = make_typestore(ros1=ros1[0])
+    typestore = cast("Typestore", DefaultTypes(ros1=ros1[0]))  # rosbags reads its fielddefs
     try:
         reader = AnyReader(storages, default_typestore=typestore)
         reader.open()

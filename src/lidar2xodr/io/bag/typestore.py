@@ -78,6 +78,32 @@ def make_typestore(*, ros1: bool) -> Typestore:
     return store
 
 
+class DefaultTypes:
+    """The store a bag without message definitions is read with (older ROS 2 sqlite3
+    bags): :func:`make_typestore`, built the first time rosbags asks for its types.
+
+    rosbags' ``AnyReader`` reads its ``default_typestore`` only for such a bag (a bag that
+    carries its definitions gets a store of them alone), and only its ``fielddefs``.
+    Building the ROS 2 store imports rosbags' store modules of five distributions and
+    parses the bundled ``.msg`` files: 0.14 s of the first bag opened (issue 18), for
+    nothing when the bag has its definitions, as those of ROS 1, MCAP and Iron+ have.
+    """
+
+    def __init__(self, *, ros1: bool) -> None:
+        self.ros1 = ros1
+
+    @functools.cached_property
+    def fielddefs(self) -> Any:
+        try:
+            return make_typestore(ros1=self.ros1).fielddefs
+        except Exception as err:  # raised inside rosbags' open: not to pass for a bad bag's
+            raise DefaultTypesError("building the default message types failed") from err
+
+
+class DefaultTypesError(RuntimeError):
+    """Building the bundled message types failed: a bug of ours, not a bad bag."""
+
+
 @functools.cache
 def _bundled_types(ros1: bool) -> tuple[tuple[str, Any], ...]:
     """The bundled types the store of ``ros1`` lacks, parsed once per process: every bag
