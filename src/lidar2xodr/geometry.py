@@ -53,12 +53,16 @@ def blocks(count: int) -> list[slice]:
 
 
 def for_blocks(count: int, work: Callable[[slice], None]) -> None:
-    """``work`` on each of the :func:`blocks` of ``count`` points, on a thread per core
-    when there are several blocks (issue 18 item 2: the export of a long chain runs alone,
-    the workers done). For per-point work only: each block writes its own rows, so the
-    floats are the same however the blocks are shared out, and numpy releases the GIL
-    while it computes a block's arrays."""
-    parts = blocks(count)
+    """``work`` on as many blocks of ``count`` points as :func:`blocks` makes, of one size
+    (42 000 points: two of 21 000, not 32 768 and 9 232, which kept a thread waiting for
+    the other), on a thread per core when there are several (issue 18 item 2: the export
+    of a long chain runs alone, the workers done). For per-point work only: each block
+    writes its own rows, so the floats are the same however the points are blocked and
+    shared out, and numpy releases the GIL while it computes a block's arrays."""
+    if count <= 0:
+        return
+    size = -(-count // len(blocks(count)))
+    parts = [slice(lo, lo + size) for lo in range(0, count, size)]
     threads = min(len(parts), os.cpu_count() or 1)
     if threads < 2:
         for part in parts:

@@ -165,28 +165,20 @@ def hermite_fit(
     return out[0::2], out[1::2]
 
 
-def hermite_eval(spline: Spline, q: FloatArray, derivative: int = 0) -> FloatArray:
-    """Value (0) or first derivative (1) of the spline at ``q`` -> (N, D)."""
+def hermite_point(spline: Spline, q: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Value and first derivative of the spline at ``q`` -> two (N, D), from one lookup of
+    the pieces and one set of powers of t (the foot-point search needs both at each step)."""
     k, h1, t1 = locate(spline.knots, q)
     h, t = h1[:, None], t1[:, None]
     p0, p1 = spline.values[k], spline.values[k + 1]
     m0, m1 = spline.slopes[k] * h, spline.slopes[k + 1] * h
-    t2 = t**2  # once: each power is the same array every term used to compute again
-    if derivative == 0:
-        t3 = t**3
-        return np.asarray(
-            (2 * t3 - 3 * t2 + 1) * p0
-            + (t3 - 2 * t2 + t) * m0
-            + (-2 * t3 + 3 * t2) * p1
-            + (t3 - t2) * m1
-        )
-    return (
-        np.asarray(
-            ((6 * t2 - 6 * t) * p0 + (3 * t2 - 4 * t + 1) * m0)
-            + ((-6 * t2 + 6 * t) * p1 + (3 * t2 - 2 * t) * m1)
-        )
-        / h
-    )
+    t2, t3 = t**2, t**3
+    # the terms as the Hermite basis writes them, each product and sum in that order; a
+    # shared term is computed once (-2 t^3 + 3 t^2 and -6 t^2 + 6 t are exact negations)
+    t3x2, t2x3, t2x6_tx6 = 2 * t3, 3 * t2, 6 * t2 - 6 * t
+    value = (t3x2 - t2x3 + 1) * p0 + (t3 - 2 * t2 + t) * m0 + (t2x3 - t3x2) * p1 + (t3 - t2) * m1
+    slope = (t2x6_tx6 * p0 + (t2x3 - 4 * t + 1) * m0 + ((t2x3 - 2 * t) * m1 - t2x6_tx6 * p1)) / h
+    return np.asarray(value), np.asarray(slope)
 
 
 def monomials(spline: Spline) -> FloatArray:
@@ -288,8 +280,8 @@ def project(spline: Spline, xy: FloatArray, q0: FloatArray) -> Projection:
     lateral, distance = np.empty(len(q)), np.empty(len(q))
 
     def residuals(block: slice) -> None:
-        diff = xy[block] - hermite_eval(spline, q[block])
-        tangent = hermite_eval(spline, q[block], 1)
+        point, tangent = hermite_point(spline, q[block])
+        diff = xy[block] - point
         unit = tangent / _norm_last(tangent)[:, None]
         lateral[block] = unit[:, 0] * diff[:, 1] - unit[:, 1] * diff[:, 0]
         distance[block] = np.hypot(diff[:, 0], diff[:, 1])
@@ -301,8 +293,8 @@ def project(spline: Spline, xy: FloatArray, q0: FloatArray) -> Projection:
 def _newton(spline: Spline, xy: FloatArray, q: FloatArray) -> FloatArray:
     """Two Newton steps of the foot parameters ``q`` of ``xy``, within the knots."""
     for _ in range(2):
-        diff = hermite_eval(spline, q) - xy
-        tangent = hermite_eval(spline, q, 1)
+        point, tangent = hermite_point(spline, q)
+        diff = point - xy
         q = q - (diff * tangent).sum(axis=1) / np.maximum((tangent**2).sum(axis=1), 1e-12)
         q = np.clip(q, spline.knots[0], spline.knots[-1])
     return q
