@@ -184,6 +184,41 @@ def test_every_segment_file_is_on_disk_before_the_manifest_names_it(
     assert manifests == []
 
 
+def test_segments_are_written_beside_the_stream_and_a_failed_write_stops_it(
+    inputs: tuple[Path, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The segment files are written by a thread of their own while the stream goes on
+    (issue 18); a write that fails there (a full disk) fails the segmentation, and the
+    manifest never names a segment."""
+    import os
+    import threading
+
+    bag, osm = inputs
+    writers: set[str] = set()
+    manifests: list[object] = []
+    real_write = Workspace.write_segment_data
+
+    def write(self: Workspace, data: object, **kwargs: bool) -> object:
+        writers.add(threading.current_thread().name)
+        return real_write(self, data, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(Workspace, "write_segment_data", write)
+    segment_drive([bag], osm, tmp_path / "ws", config=load_config(profile="de_motorway"))
+    assert writers and all(name.startswith("lidar2xodr-write") for name in writers)
+
+    def full(self: Workspace, data: object, **kwargs: bool) -> object:
+        raise OSError(28, os.strerror(28), "segments")
+
+    def update(self: Workspace, records: object) -> None:
+        manifests.append(records)
+
+    monkeypatch.setattr(Workspace, "write_segment_data", full)
+    monkeypatch.setattr(Workspace, "update_manifest", update)
+    with pytest.raises(OSError, match="No space left"):
+        segment_drive([bag], osm, tmp_path / "other", config=load_config(profile="de_motorway"))
+    assert manifests == []
+
+
 def test_input_errors_name_the_problem(
     inputs: tuple[Path, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

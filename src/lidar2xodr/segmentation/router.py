@@ -5,8 +5,9 @@ belongs to every segment whose pass covers its stamp, from ``frame_lead_s`` befo
 start on, since the sensor looks ahead. Points above the sensor and beyond the road's width
 are dropped on the way (paper III-C steps 2-3). A segment is written to the workspace as soon
 as its last pass has ended, and the buffer of a pass that is not its segment's last goes to a
-spill file, so memory does not grow with the drive. ``on_written`` hears of each segment
-written, so its extraction can start while the stream goes on.
+spill file, so memory does not grow with the drive. The files are written by a thread of
+their own, in turn, while the stream goes on; ``on_written`` hears of each segment written
+(from that thread), so its extraction can start while the stream goes on.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import shutil
 import tempfile
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +33,10 @@ from lidar2xodr.segmentation.workspace import SegmentRecord, Workspace, read_npz
 BagProgress = Callable[[float, float], None]
 #: ``on_written(workspace location, segment id)``: a segment's data is in the workspace.
 SegmentWritten = Callable[[str, str], None]
+
+#: segments (or spilled passes) handed to the writer thread and not yet written, at most:
+#: beyond, the stream waits for the oldest (memory stays bounded when the disk is slow)
+_PENDING_WRITES = 4
 
 
 @dataclass(frozen=True, slots=True)
@@ -92,8 +97,12 @@ class SegmentRouter:
         }
         self._segments = {s.id: s for s in segments}
         self._records: list[SegmentRecord] = []
-        # segment files reach the disk on a thread of their own while the stream goes on
-        # (fsync waits for the disk, 0.2-0.3 s of a 4 km build); finish waits for them
+        # segment files are written by a thread of their own, in turn (joining a segment's
+        # frames, its CRC and the copy to the page cache release the GIL: 0.5 s of a 4 km
+        # Horizon drive off the stream), and reach the disk on another (fsync waits for the
+        # disk, 0.2-0.3 s of a 4 km build); finish waits for both
+        self._writing = ThreadPoolExecutor(1, thread_name_prefix="lidar2xodr-write")
+        self._writes: list[Future[None]] = []
         self._flushing = ThreadPoolExecutor(1, thread_name_prefix="lidar2xodr-fsync")
         self._flushed: list[Future[None]] = []
         self._spill_dir: Path | None = None
@@ -138,6 +147,8 @@ class SegmentRouter:
 
     def finish(self) -> None:
         """Write the manifest (time order) once every segment is on disk."""
+        for written in self._writes:
+            written.result()  # an OSError of the disk ends the segmentation here
         for flushed in self._flushed:
             flushed.result()  # an OSError of the disk ends the segmentation here
         order = {s: i for i, s in enumerate(self._segments)}
@@ -147,6 +158,7 @@ class SegmentRouter:
     def close(self) -> None:
         """Remove the local temporary folder of a workspace behind a URL (finished or
         not); a local workspace's spill files are its own (a resumed run overwrites them)."""
+        self._writing.shutdown(wait=True, cancel_futures=True)
         self._flushing.shutdown(wait=True, cancel_futures=True)
         if self._spill_dir is not None and not self._store.is_local:
             shutil.rmtree(self._spill_dir, ignore_errors=True)
@@ -184,14 +196,29 @@ class SegmentRouter:
         if buffer.remaining_passes > 0:
             self._spill(window.segment.id, buffer)
         else:
-            self._write(window.segment, buffer)
             del self._buffers[window.segment.id]
+            self._in_turn(self._write, window.segment, buffer)
 
     def _spill(self, segment_id: str, buffer: _Buffer) -> None:
         path = self._spill_folder() / f".{segment_id}.part{len(buffer.spilled)}.npz"
-        write_npz(path, _concatenated(buffer), durable=False)  # read again in this run only
-        buffer.spilled.append(path)
+        done = replace(buffer, spilled=[])  # this pass's frames; the buffer takes the next
         buffer.xyz, buffer.intensity, buffer.time_ns, buffer.pass_index = [], [], [], []
+        buffer.spilled.append(path)
+        # read again in this run only, by the segment's last write (after it, in turn)
+        self._in_turn(lambda: write_npz(path, _concatenated(done), durable=False))
+
+    def _in_turn(self, work: Callable[..., None], *args: Any) -> None:
+        """``work(*args)`` on the writer thread, after the writes handed over before it; a
+        write that failed is raised here, and the stream waits while too many are pending."""
+        pending = []
+        for written in self._writes:
+            if written.done():
+                written.result()
+            else:
+                pending.append(written)
+        while len(pending) >= _PENDING_WRITES:
+            pending.pop(0).result()
+        self._writes = [*pending, self._writing.submit(work, *args)]
 
     def _spill_folder(self) -> Path:
         """Where passes wait for the segment's last one: the workspace's segments folder, or
