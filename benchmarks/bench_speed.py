@@ -68,7 +68,7 @@ def main() -> None:
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--before", type=Path, help="src folder of the code to compare with")
     args = parser.parse_args()
-    rows = []
+    rows, walls = [], []
     for sensor in args.sensors:
         sim = HERE / "work" / "speed" / f"gentle-{sensor}-{args.length_km:g}km"
         _simulate(sensor, args.length_km, sim)
@@ -84,6 +84,8 @@ def main() -> None:
         for name, _ in codes:
             rows.append(_row(sensor, name, runs[name]))
             print(rows[-1], flush=True)
+            each = ", ".join(f"{r['wall_s']:.2f}" for r in runs[name])
+            walls.append(f"- {sensor}, {name}: {each}")
     commit = head_commit()
     before = f" --before {args.before}" if args.before is not None else ""
     lines = [
@@ -92,13 +94,18 @@ def main() -> None:
         f"Commit `{commit}`, {platform.node()}, {os.cpu_count()} cores; `gentle` "
         f"{args.length_km:g} km; `python benchmarks/bench_speed.py --length-km "
         f"{args.length_km:g} --repeat {args.repeat} --jobs {args.jobs}{before}`. Wall: "
-        "`lidar2xodr build` from process start to map written, median of the repeats; "
+        "`lidar2xodr build` from process start to its exit (the map written), median of "
+        "the repeats, our modules compiled to bytecode as installed; "
         "stages from `run_stats.json` of the first.",
         "",
         "| sensor | code | driving (s) | build (s) | x driving time "
         "| segment / extract / export (s) |",
         "| --- | --- | ---: | ---: | ---: | --- |",
         *rows,
+        "",
+        "Every build's wall time (s), in the order they ran:",
+        "",
+        *walls,
     ]
     (HERE / "results" / "speed.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
 
