@@ -27,6 +27,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from commit import build_env, head_commit
 
 HERE = Path(__file__).resolve().parent
@@ -161,6 +163,12 @@ def _report(args: argparse.Namespace, rows: list[tuple[float, float, dict[str, A
     per_km = [run["wall_s"] / km for km, _, run in rows]
     cpu_km = [run["cpu_s"] / km for km, _, run in rows]
     lines += ["", f"Time per km {_range(per_km)}; CPU seconds per km {_range(cpu_km)}."]
+    if len(rows) > 1:
+        slope, fixed = np.polyfit([km for km, _, _ in rows], [r["wall_s"] for _, _, r in rows], 1)
+        lines.append(
+            f"The least-squares line through the build times: {fixed:.1f} s + {slope:.2f} s "
+            "per km (the fixed part: the process's start, the first segment, the exit)."
+        )
     if any(len(run.get("walls_s", ())) > 1 for _, _, run in rows):
         lines.append(
             "Every build's wall time (s): "
