@@ -33,17 +33,17 @@ from commit import build_env, head_commit
 
 HERE = Path(__file__).resolve().parent
 
-#: runs ``build`` in this process and prints its peak memory (self and waited-for workers)
+#: runs the ``lidar2xodr`` command (``cli.run``) in this process and prints its peak memory
+#: (self and waited-for workers)
 _CHILD = """
-import gc, resource, sys
-from lidar2xodr.cli import main
+import resource, sys
+from lidar2xodr.cli import run
 try:
-    main(sys.argv[1:], standalone_mode=False)
+    run()
 finally:
     peak = max(resource.getrusage(who).ru_maxrss for who in
                (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN))
     print("PEAK_KB", peak, file=sys.stderr)
-    gc.freeze()  # as the lidar2xodr command ends (cli.run)
 """
 
 
@@ -80,6 +80,7 @@ def _build(sim: Path, jobs: int) -> dict[str, Any]:
     process."""
     args = ["-q", "build", str(sim / "drive"), "--osm", str(sim / "map.osm")]
     args += ["--out", str(sim / "map.xodr"), "--workspace", str(sim / "ws"), "--force"]
+    env = build_env()  # before the clock: compiling the sources is not the build's
     busy = _busy_s()
     start = time.perf_counter()
     done = subprocess.run(
@@ -87,7 +88,7 @@ def _build(sim: Path, jobs: int) -> dict[str, Any]:
         capture_output=True,
         text=True,
         check=False,
-        env=build_env(),
+        env=env,
     )
     wall_s = time.perf_counter() - start
     cpu_s = _busy_s() - busy
