@@ -10,7 +10,10 @@ process and of its children, and the workers' own peaks from ``run_stats.json``)
 The simulator makes drives of up to 120 km. ``--repeat N`` builds every length N times, the
 lengths taken in turn (so a slow spell of the machine falls on all of them), and reports the
 medians; besides the wall time, the machine's busy CPU seconds over each build (all cores,
-from ``/proc/stat``: the workers of a fork server are not the build's children).
+from ``/proc/stat``: the workers of a fork server are not the build's children). Each round
+also times two fresh processes that only import (the libraries every build needs before its
+first segment, and the command's own modules): the floor of the fixed part, against the
+largest fixed part that item 2's 15 % allows at the shortest length.
 Run: ``python benchmarks/bench_scale.py [--lengths-km 5 20 50] [--jobs 2] [--repeat 3]``.
 """
 
@@ -45,6 +48,14 @@ finally:
                (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN))
     print("PEAK_KB", peak, file=sys.stderr)
 """
+
+
+#: what a fresh process imports for the import floors: the libraries a build needs before
+#: its first segment (bags, poses, map matching, config), and the command's own modules
+_IMPORTS = {
+    "libraries": "import numpy, scipy.spatial, pyproj, rosbags.highlevel, pydantic",
+    "command": "import lidar2xodr.cli, lidar2xodr.pipeline",
+}
 
 
 def _simulate(scenario: str, length_km: float, out: Path) -> float:
@@ -104,6 +115,14 @@ def _build(sim: Path, jobs: int) -> dict[str, Any]:
     return {"wall_s": wall_s, "cpu_s": cpu_s, "peak_mb": peak_mb, "stats": stats}
 
 
+def _import_s(code: str) -> float:
+    """Wall time of a fresh Python process that runs ``code`` (imports) and exits."""
+    env = build_env()
+    start = time.perf_counter()
+    subprocess.run([sys.executable, "-c", code], check=True, env=env)
+    return time.perf_counter() - start
+
+
 def _median(runs: list[dict[str, Any]]) -> dict[str, Any]:
     """The run summary of the first build with the medians of time and CPU, the largest
     peak, and every wall time."""
@@ -126,15 +145,23 @@ def main() -> None:
     sims = {km: HERE / "work" / "scale" / f"{args.scenario}-{km:g}km" for km in args.lengths_km}
     sim_s = {km: _simulate(args.scenario, km, sim) for km, sim in sims.items()}
     runs: dict[float, list[dict[str, Any]]] = {km: [] for km in sims}
+    floors: dict[str, list[float]] = {name: [] for name in _IMPORTS}
     for _ in range(max(args.repeat, 1)):
         for km, sim in sims.items():
             run = _build(sim, args.jobs)
             runs[km].append(run)
             print(km, round(run["wall_s"], 1), round(run["cpu_s"], 1), round(run["peak_mb"]))
-    _report(args, [(km, sim_s[km], _median(runs[km])) for km in sims])
+        for name, code in _IMPORTS.items():
+            floors[name].append(_import_s(code))
+    medians = {name: statistics.median(times) for name, times in floors.items()}
+    _report(args, [(km, sim_s[km], _median(runs[km])) for km in sims], medians)
 
 
-def _report(args: argparse.Namespace, rows: list[tuple[float, float, dict[str, Any]]]) -> None:
+def _report(
+    args: argparse.Namespace,
+    rows: list[tuple[float, float, dict[str, Any]]],
+    floors_s: dict[str, float],
+) -> None:
     commit = head_commit()
     lengths = " ".join(f"{km:g}" for km, _, _ in rows)
     lines = [
@@ -170,6 +197,11 @@ def _report(args: argparse.Namespace, rows: list[tuple[float, float, dict[str, A
             f"The least-squares line through the build times: {fixed:.1f} s + {slope:.2f} s "
             "per km (the fixed part: the process's start, the first segment, the exit)."
         )
+        lines += _fixed_part_lines([km for km, _, _ in rows], slope, floors_s)
+        mb_slope, mb_fixed = np.polyfit(
+            [km for km, _, _ in rows], [r["peak_mb"] for _, _, r in rows], 1
+        )
+        lines.append(f"Peak memory, least squares: {mb_fixed:.0f} MB + {mb_slope:.2f} MB per km.")
     if any(len(run.get("walls_s", ())) > 1 for _, _, run in rows):
         lines.append(
             "Every build's wall time (s): "
@@ -181,6 +213,24 @@ def _report(args: argparse.Namespace, rows: list[tuple[float, float, dict[str, A
         )
     (HERE / "results" / "scale.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
     _plot([km for km, _, _ in rows], per_km, [run["peak_mb"] for _, _, run in rows])
+
+
+def _fixed_part_lines(km: list[float], slope_s: float, floors_s: dict[str, float]) -> list[str]:
+    """The largest fixed part that keeps time per km within 15 % from the shortest to the
+    longest length at this marginal cost: F / short + m <= 1.15 (F / long + m), against the
+    measured import floors (medians over the rounds)."""
+    short, long = min(km), max(km)
+    if 1 / short - 1.15 / long <= 0:  # lengths this close: any fixed part stays within 15 %
+        return []
+    allowed = 0.15 * slope_s / (1 / short - 1.15 / long)
+    libraries, command = floors_s["libraries"], floors_s["command"]
+    return [
+        f"At {slope_s:.2f} s per km, time per km stays within 15 % from {short:g} to "
+        f"{long:g} km only with a fixed part of at most {allowed:.2f} s. A fresh process that "
+        f"only imports the libraries a build needs before its first segment takes "
+        f"{libraries:.2f} s (`{_IMPORTS['libraries']}`); one that imports the command's "
+        f"modules, {command:.2f} s (`{_IMPORTS['command']}`); medians over the rounds."
+    ]
 
 
 def _range(values: list[float]) -> str:
