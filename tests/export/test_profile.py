@@ -1,5 +1,6 @@
 """Profile fits and cubic records (paper III-H): C1 at the knots, gaps follow their
-neighbours, scaled rows fit tan(phi); records shift, clip and compact exactly."""
+neighbours, scaled rows fit tan(phi); records shift, clip and compact exactly; points
+projected on the plan view part by part as all at once."""
 
 from __future__ import annotations
 
@@ -9,9 +10,15 @@ import numpy as np
 import pytest
 
 from lidar2xodr.config import ExportConfig
-from lidar2xodr.export.profile import clip_cubics, compact_cubics, fit_profile, shift_cubic
-from lidar2xodr.geometry import eval_cubics
-from lidar2xodr.model.opendrive import Cubic
+from lidar2xodr.export.profile import (
+    clip_cubics,
+    compact_cubics,
+    fit_profile,
+    project_to_plan,
+    shift_cubic,
+)
+from lidar2xodr.geometry import blocks, eval_cubics
+from lidar2xodr.model.opendrive import Cubic, ParamPoly3
 
 PULL = ExportConfig().profile_pull_scale
 
@@ -51,3 +58,28 @@ def test_records_shift_clip_and_compact_without_changing_the_polynomial() -> Non
     assert eval_cubics(clipped, np.array([5.0]))[0] == pytest.approx(
         eval_cubics((rec,), np.array([25.0]))[0]
     )
+
+
+def test_points_are_projected_part_by_part_as_all_at_once() -> None:
+    """project_to_plan gathers each block of points from the parts it spans (issue 18: no
+    copy of all of a long chain's points): the same floats as one array of them all, and
+    the stations and offsets the points were placed at."""
+    heading = 0.3
+    plan = (ParamPoly3(0.0, 10.0, -5.0, heading, 1000.0, (0.0, 1.0, 0.0, 0.0), (0.0,) * 4),)
+    rng = np.random.default_rng(3)
+    count = 101_234
+    assert len(blocks(count)) > 1  # blocks that begin and end inside parts
+    station = rng.uniform(5.0, 995.0, count)
+    off = rng.uniform(-6.0, 6.0, count)
+    along = np.array([np.cos(heading), np.sin(heading)])
+    left = np.array([-np.sin(heading), np.cos(heading)])
+    xy = np.array([10.0, -5.0]) + station[:, None] * along + off[:, None] * left
+    points = np.column_stack([xy, rng.normal(300.0, 1.0, count)])  # (N, 3): z is not used
+    cuts = [0, 7, 40_000, 40_001, 70_000, count]
+    parts = [points[a:b] for a, b in itertools.pairwise(cuts)]
+    s_all, t_all = project_to_plan(plan, 1000.0, [points], step_m=0.5)
+    s_parts, t_parts = project_to_plan(plan, 1000.0, parts, step_m=0.5)
+    assert np.array_equal(s_all, s_parts) and np.array_equal(t_all, t_parts)
+    assert np.abs(s_all - station).max() < 1e-6 and np.abs(t_all - off).max() < 1e-6
+    empty_s, empty_t = project_to_plan(plan, 1000.0, [], step_m=0.5)
+    assert len(empty_s) == len(empty_t) == 0

@@ -78,7 +78,7 @@ from lidar2xodr.export.roads import (
 )
 from lidar2xodr.export.stitch import Chain, stitch_segments
 from lidar2xodr.geo import LocalFrame
-from lidar2xodr.geometry import eval_cubics
+from lidar2xodr.geometry import blocks, eval_cubics
 from lidar2xodr.model import FloatArray, OsmNetwork, Segment, SegmentResult
 from lidar2xodr.model.opendrive import (
     SOURCE_USER_DATA,
@@ -528,23 +528,34 @@ def _superelevation(
     """
     if not projected:
         return ()
-    z = np.concatenate(  # the order of project_borders
-        [
-            np.asarray(b, dtype=np.float64)[:, 2]
-            for piece in chain.pieces
-            if piece.result is not None
-            for b in piece.result.borders_m.values()
-            if len(b)
-        ]
-    )
-    s = np.concatenate([s for s, _ in projected.values()])
-    t = np.concatenate([t for _, t in projected.values()])
-    dz = z - eval_cubics(elevation, s)
-    keep = np.abs(t) > 0.5
-    if keep.sum() < 4:
+    s, t, z = _off_centre_points(chain, projected)
+    if len(s) < 4:
         return ()
-    records = fit_profile(s[keep], dz[keep], knots_s_m=knots, pull_scale=pull_scale, scale=t[keep])
+    for block in blocks(len(s)):  # z - elevation(s) in place, without a chain-long temporary
+        z[block] -= eval_cubics(elevation, s[block])
+    records = fit_profile(s, z, knots_s_m=knots, pull_scale=pull_scale, scale=t)
     return compact_cubics([Cubic(r.s_m, float(np.arctan(r.a)), r.b, r.c, r.d) for r in records])
+
+
+def _off_centre_points(
+    chain: Chain, projected: ProjectedBorders
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """s, t and height z of the border points more than 0.5 m off the reference line (those
+    that tell the roll), in the order of :func:`.roads.project_borders`: gathered border by
+    border into arrays of their count, not masked out of chain-long copies (issue 18)."""
+    offs = {key: np.abs(t) > 0.5 for key, (_, t) in projected.items()}
+    count = sum(int(np.count_nonzero(off)) for off in offs.values())
+    s_m, t_m, z_m = np.empty(count), np.empty(count), np.empty(count)
+    at = 0
+    for (k, index), (s, t) in projected.items():
+        result, off = chain.pieces[k].result, offs[(k, index)]
+        if result is None:  # never: only results' borders are projected
+            continue
+        stop = at + int(np.count_nonzero(off))
+        s_m[at:stop], t_m[at:stop] = s[off], t[off]
+        z_m[at:stop] = np.asarray(result.borders_m[index], dtype=np.float64)[off, 2]
+        at = stop
+    return s_m[:at], t_m[:at], z_m[:at]
 
 
 def _spans(

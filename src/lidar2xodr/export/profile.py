@@ -18,7 +18,7 @@ from scipy.spatial import cKDTree
 
 from lidar2xodr.export.hermite import Normal, Spline, basis, monomials
 from lidar2xodr.geometry import blocks, for_blocks, sample_geometry
-from lidar2xodr.model import FloatArray
+from lidar2xodr.model import FloatArray, IntArray
 from lidar2xodr.model.opendrive import Cubic, ParamPoly3, PlanGeometry
 
 _COEFF_EQUAL = 1e-9  # float equality of record coefficients, not tuning (not in ExportConfig)
@@ -129,29 +129,47 @@ def sample_sorted(
 def project_to_plan(
     geometries: Sequence[ParamPoly3],
     length_m: float,
-    points_m: ArrayLike,
+    parts: Sequence[ArrayLike],
     *,
     step_m: float,
 ) -> tuple[FloatArray, FloatArray]:
     """s (m, chain) and horizontal lateral offset t (m, left positive) of map points, the
-    data of the superelevation and width profiles (paper III-H).
+    data of the superelevation and width profiles (paper III-H): of every point of
+    ``parts`` (arrays (N_i, 2+)), in their order.
 
     Nearest sample of the plan view sampled every ``step_m``, then two along-track
-    corrections. The points go through in blocks (:func:`lidar2xodr.geometry.blocks`):
-    each point's result is its own, and the temporaries of all the border points of a 50 km
-    chain at once made the export's peak memory grow with the drive (issue 18).
+    corrections. The points go through in blocks (:func:`lidar2xodr.geometry.blocks`),
+    each gathered from the parts it spans: each point's result is its own, and the
+    temporaries of all the border points of a 50 km chain at once (or one copy of them all)
+    made the export's peak memory grow with the drive (issue 18).
     """
-    pts = np.asarray(points_m, dtype=np.float64)[:, :2]
+    arrays = [np.asarray(part, dtype=np.float64) for part in parts]
+    ends = np.cumsum([len(a) for a in arrays])
+    total = int(ends[-1]) if len(ends) else 0
     dense_s = np.linspace(0.0, length_m, max(int(np.ceil(length_m / step_m)), 1) + 1)
     x, y, _ = sample_sorted(geometries, dense_s)
     tree = cKDTree(np.stack([x, y], axis=1))
-    s_out, t_out = np.empty(len(pts)), np.empty(len(pts))
+    s_out, t_out = np.empty(total), np.empty(total)
 
     def project(block: slice) -> None:
-        s_out[block], t_out[block] = _project_block(geometries, length_m, pts[block], tree, dense_s)
+        pts = _gather_xy(arrays, ends, block.start, min(block.stop, total))
+        s_out[block], t_out[block] = _project_block(geometries, length_m, pts, tree, dense_s)
 
-    for_blocks(len(pts), project)
+    for_blocks(total, project)
     return s_out, t_out
+
+
+def _gather_xy(arrays: Sequence[FloatArray], ends: IntArray, lo: int, hi: int) -> FloatArray:
+    """x, y (M, 2) of the points ``lo`` .. ``hi`` - 1 of the ``arrays`` taken in turn
+    (``ends``: the running count of their points)."""
+    first = int(np.searchsorted(ends, lo, side="right"))
+    pieces: list[FloatArray] = []
+    for k in range(first, len(arrays)):
+        start = int(ends[k]) - len(arrays[k])
+        if start >= hi:
+            break
+        pieces.append(arrays[k][max(lo - start, 0) : hi - start, :2])
+    return np.concatenate(pieces) if len(pieces) > 1 else pieces[0]
 
 
 def _project_block(

@@ -305,7 +305,7 @@ def project_borders(chain: Chain, plan: PlanFit, *, step_m: float) -> ProjectedB
                 parts.append(np.asarray(pts, dtype=np.float64))
     if not parts:
         return {}
-    s_all, t_all = project_to_plan(plan.geometries, plan.length_m, np.vstack(parts), step_m=step_m)
+    s_all, t_all = project_to_plan(plan.geometries, plan.length_m, parts, step_m=step_m)
     stops = np.cumsum([len(p) for p in parts])
     return {
         key: (s_all[stop - len(part) : stop], t_all[stop - len(part) : stop])
@@ -361,7 +361,7 @@ def outside_offsets(
         )
     if not parts or len(s_b) < 2:
         return np.zeros(0), np.zeros(0)
-    s, t = project_to_plan(plan.geometries, plan.length_m, np.vstack(parts), step_m=step_m)
+    s, t = project_to_plan(plan.geometries, plan.length_m, parts, step_m=step_m)
     inside = (s >= max(window[0], s_b[0])) & (s <= min(window[1], s_b[-1]))
     s, t = s[inside], t[inside]
     return s, np.interp(s, s_b, t_b) - t
