@@ -67,7 +67,6 @@ from lidar2xodr.export.ramps import RampFitSettings
 from lidar2xodr.export.roads import (
     BorderOffsets,
     ChainLayout,
-    ProjectedBorders,
     TaperSettings,
     border_offsets,
     chain_layout,
@@ -75,10 +74,10 @@ from lidar2xodr.export.roads import (
     lane_sections_for,
     link_lane_ends,
     project_borders,
+    superelevation_of,
 )
 from lidar2xodr.export.stitch import Chain, stitch_segments
 from lidar2xodr.geo import LocalFrame
-from lidar2xodr.geometry import blocks, eval_cubics
 from lidar2xodr.model import FloatArray, OsmNetwork, Segment, SegmentResult
 from lidar2xodr.model.opendrive import (
     SOURCE_USER_DATA,
@@ -337,7 +336,7 @@ def _export_chain(
         fit_profile(plan.point_s_m, points[:, 2], knots_s_m=knots, pull_scale=pull)
     )
     projected = project_borders(chain, plan, step_m=params.projection_step_m)
-    superelevation = _superelevation(chain, projected, elevation, knots, pull_scale=pull)
+    superelevation = superelevation_of(chain, projected, elevation, knots, pull_scale=pull)
     borders = border_offsets(chain, projected, piece_s)
     layout = chain_layout(
         chain,
@@ -509,53 +508,6 @@ def _aux_lanes(
             joints = [s.start_m for s in spans] + [spans[-1].end_m]
             out.append(at_road_joints(lane, joints, params.min_piece_length_m))
     return out
-
-
-def _superelevation(
-    chain: Chain,
-    projected: ProjectedBorders,
-    elevation: tuple[Cubic, ...],
-    knots: FloatArray,
-    *,
-    pull_scale: float,
-) -> tuple[Cubic, ...]:
-    """Roll angle per segment from the lane borders' heights across the road (paper III-H).
-
-    Each border point at (s, t) (``projected``: :func:`.roads.project_borders`) with height
-    z gives t * tan(phi(s)) = z - elevation(s) (geometry.road_xyz: positive phi lifts the
-    left side); least squares for tan(phi), stored as phi (roads are flat enough that
-    tan(phi) = phi to 1e-5 rad). ``pull_scale``: of :func:`.profile.fit_profile`.
-    """
-    if not projected:
-        return ()
-    s, t, z = _off_centre_points(chain, projected)
-    if len(s) < 4:
-        return ()
-    for block in blocks(len(s)):  # z - elevation(s) in place, without a chain-long temporary
-        z[block] -= eval_cubics(elevation, s[block])
-    records = fit_profile(s, z, knots_s_m=knots, pull_scale=pull_scale, scale=t)
-    return compact_cubics([Cubic(r.s_m, float(np.arctan(r.a)), r.b, r.c, r.d) for r in records])
-
-
-def _off_centre_points(
-    chain: Chain, projected: ProjectedBorders
-) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """s, t and height z of the border points more than 0.5 m off the reference line (those
-    that tell the roll), in the order of :func:`.roads.project_borders`: gathered border by
-    border into arrays of their count, not masked out of chain-long copies (issue 18)."""
-    offs = {key: np.abs(t) > 0.5 for key, (_, t) in projected.items()}
-    count = sum(int(np.count_nonzero(off)) for off in offs.values())
-    s_m, t_m, z_m = np.empty(count), np.empty(count), np.empty(count)
-    at = 0
-    for (k, index), (s, t) in projected.items():
-        result, off = chain.pieces[k].result, offs[(k, index)]
-        if result is None:  # never: only results' borders are projected
-            continue
-        stop = at + int(np.count_nonzero(off))
-        s_m[at:stop], t_m[at:stop] = s[off], t[off]
-        z_m[at:stop] = np.asarray(result.borders_m[index], dtype=np.float64)[off, 2]
-        at = stop
-    return s_m[:at], t_m[:at], z_m[:at]
 
 
 def _spans(

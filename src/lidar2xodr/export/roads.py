@@ -16,7 +16,9 @@ right, ids -1..-n from the left, then the shoulder (type "shoulder") where OSM t
   its zero-width side. Where the stripes show the taper (:func:`measured_taper`: the lane's
   measured width on the side OSM counts it, the unmatched edge line right of the last lane
   on the other side), it fades where they show it, over the OSM node of the change; else
-  over ``TaperSettings.length_m`` before the drop (after the add), as the profile expects.
+  over ``TaperSettings.length_m`` before the drop (after the add), as the profile expects;
+- superelevation: from the heights of the projected border points across the road
+  (:func:`superelevation_of`).
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ from lidar2xodr.config import Profile
 from lidar2xodr.export.fit import PlanFit
 from lidar2xodr.export.profile import clip_cubics, compact_cubics, fit_profile, project_to_plan
 from lidar2xodr.export.stitch import Chain, Piece
+from lidar2xodr.geometry import blocks, eval_cubics
 from lidar2xodr.model import FloatArray
 from lidar2xodr.model.opendrive import Cubic, Lane, LaneSection, RoadMark
 
@@ -311,6 +314,53 @@ def project_borders(chain: Chain, plan: PlanFit, *, step_m: float) -> ProjectedB
         key: (s_all[stop - len(part) : stop], t_all[stop - len(part) : stop])
         for key, stop, part in zip(keys, stops, parts, strict=True)
     }
+
+
+def superelevation_of(
+    chain: Chain,
+    projected: ProjectedBorders,
+    elevation: tuple[Cubic, ...],
+    knots: FloatArray,
+    *,
+    pull_scale: float,
+) -> tuple[Cubic, ...]:
+    """Roll angle per segment from the lane borders' heights across the road (paper III-H).
+
+    Each border point at (s, t) (``projected``: :func:`project_borders`) with height
+    z gives t * tan(phi(s)) = z - elevation(s) (geometry.road_xyz: positive phi lifts the
+    left side); least squares for tan(phi), stored as phi (roads are flat enough that
+    tan(phi) = phi to 1e-5 rad). ``pull_scale``: of :func:`.profile.fit_profile`.
+    """
+    if not projected:
+        return ()
+    s, t, z = _off_centre_points(chain, projected)
+    if len(s) < 4:
+        return ()
+    for block in blocks(len(s)):  # z - elevation(s) in place, without a chain-long temporary
+        z[block] -= eval_cubics(elevation, s[block])
+    records = fit_profile(s, z, knots_s_m=knots, pull_scale=pull_scale, scale=t)
+    return compact_cubics([Cubic(r.s_m, float(np.arctan(r.a)), r.b, r.c, r.d) for r in records])
+
+
+def _off_centre_points(
+    chain: Chain, projected: ProjectedBorders
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """s, t and height z of the border points more than 0.5 m off the reference line (those
+    that tell the roll), in the order of :func:`project_borders`: gathered border by
+    border into arrays of their count, not masked out of chain-long copies (issue 18)."""
+    offs = {key: np.abs(t) > 0.5 for key, (_, t) in projected.items()}
+    count = sum(int(np.count_nonzero(off)) for off in offs.values())
+    s_m, t_m, z_m = np.empty(count), np.empty(count), np.empty(count)
+    at = 0
+    for (k, index), (s, t) in projected.items():
+        result, off = chain.pieces[k].result, offs[(k, index)]
+        if result is None:  # never: only results' borders are projected
+            continue
+        stop = at + int(np.count_nonzero(off))
+        s_m[at:stop], t_m[at:stop] = s[off], t[off]
+        z_m[at:stop] = np.asarray(result.borders_m[index], dtype=np.float64)[off, 2]
+        at = stop
+    return s_m[:at], t_m[:at], z_m[:at]
 
 
 def border_offsets(
