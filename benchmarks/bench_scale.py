@@ -220,9 +220,10 @@ def _fixed_part_lines(km: list[float], slope_s: float, floors_s: dict[str, float
     longest length at this marginal cost: F / short + m <= 1.15 (F / long + m), against the
     measured import floors (medians over the rounds)."""
     short, long = min(km), max(km)
-    if 1 / short - 1.15 / long <= 0:  # lengths this close: any fixed part stays within 15 %
+    per_fixed_s = 1 / short - 1.15 / long  # F's share of the two sides' difference
+    if per_fixed_s <= 0:  # lengths this close: any fixed part stays within 15 %
         return []
-    allowed = 0.15 * slope_s / (1 / short - 1.15 / long)
+    allowed = 0.15 * slope_s / per_fixed_s
     libraries, command = floors_s["libraries"], floors_s["command"]
     return [
         f"At {slope_s:.2f} s per km, time per km stays within 15 % from {short:g} to "

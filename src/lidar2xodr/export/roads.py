@@ -348,19 +348,17 @@ def _off_centre_points(
     """s, t and height z of the border points more than 0.5 m off the reference line (those
     that tell the roll), in the order of :func:`project_borders`: gathered border by
     border into arrays of their count, not masked out of chain-long copies (issue 18)."""
-    offs = {key: np.abs(t) > 0.5 for key, (_, t) in projected.items()}
-    count = sum(int(np.count_nonzero(off)) for off in offs.values())
-    s_m, t_m, z_m = np.empty(count), np.empty(count), np.empty(count)
-    at = 0
-    for (k, index), (s, t) in projected.items():
-        result, off = chain.pieces[k].result, offs[(k, index)]
-        if result is None:  # never: only results' borders are projected
-            continue
-        stop = at + int(np.count_nonzero(off))
+    offs = [np.abs(t) > 0.5 for _, t in projected.values()]
+    counts = np.array([np.count_nonzero(off) for off in offs])
+    stops = np.cumsum(counts)
+    s_m, t_m, z_m = np.empty(stops[-1]), np.empty(stops[-1]), np.empty(stops[-1])
+    spans = zip(stops - counts, stops, strict=True)
+    for ((k, index), (s, t)), off, (at, stop) in zip(projected.items(), offs, spans, strict=True):
+        result = chain.pieces[k].result
+        assert result is not None  # only results' borders are projected
         s_m[at:stop], t_m[at:stop] = s[off], t[off]
         z_m[at:stop] = np.asarray(result.borders_m[index], dtype=np.float64)[off, 2]
-        at = stop
-    return s_m[:at], t_m[:at], z_m[:at]
+    return s_m, t_m, z_m
 
 
 def border_offsets(
